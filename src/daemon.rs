@@ -1,0 +1,472 @@
+//! The daemon's edge: a [`Session`] (pure: frames and ticks in, frames and
+//! events out) and [`run`], the async loop that wires it to a [`Link`], the
+//! clock, the events file and the state snapshot.
+
+use std::fs::File;
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use mavlink::dialects::ardupilotmega::{
+    MavAutopilot, MavModeFlag, MavState, MavType, HEARTBEAT_DATA,
+};
+use mavlink::Message;
+use serde::Serialize;
+use serde_json::json;
+use tokio::sync::mpsc;
+use tokio::time::{Instant, MissedTickBehavior};
+
+use crate::link::intervals::{IntervalEvent, IntervalManager};
+use crate::link::peer::{PeerEvent, Verdict};
+use crate::link::transport::{Link, LinkStats};
+use crate::link::{
+    ComponentAddr, ComponentId, Frame, FrameEncoder, MavMessage, PeerTracker, SystemId,
+};
+use crate::params::DaemonParams;
+use crate::telemetry::{TelemetryDecoder, TelemetryEvent, VehicleState};
+
+/// How often timers (heartbeat loss, interval requests) are polled.
+const POLL_PERIOD: Duration = Duration::from_millis(100);
+/// How often the state is logged and the snapshot rewritten.
+const REPORT_PERIOD: Duration = Duration::from_secs(1);
+/// Link health goes to the log this often.
+const HEALTH_LOG_EVERY_REPORTS: u64 = 10;
+
+/// One line of the events file (../shared/INTERFACES.md).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Event {
+    /// Vehicle time, s since boot; `None` before the vehicle's clock is known.
+    pub t_s: Option<f64>,
+    pub event: &'static str,
+    #[serde(flatten)]
+    pub detail: serde_json::Map<String, serde_json::Value>,
+}
+
+fn detail(v: serde_json::Value) -> serde_json::Map<String, serde_json::Value> {
+    match v {
+        serde_json::Value::Object(m) => m,
+        _ => serde_json::Map::new(),
+    }
+}
+
+/// The daemon's pure core for this scope: discovery, telemetry
+/// requests, vehicle state, link health. No sockets, no clock of its own.
+#[derive(Debug)]
+pub struct Session {
+    params: DaemonParams,
+    encoder: FrameEncoder,
+    peer: PeerTracker,
+    intervals: Option<IntervalManager>,
+    telemetry: Option<TelemetryDecoder>,
+    events: Vec<Event>,
+}
+
+impl Session {
+    pub fn new(params: DaemonParams) -> Self {
+        let me = ComponentAddr {
+            system: SystemId(params.link.system_id),
+            component: ComponentId(params.link.component_id),
+        };
+        let timeout = Duration::from_secs_f64(params.link.heartbeat_timeout_s);
+        Self {
+            peer: PeerTracker::new(params.link.autopilot_system_id, timeout),
+            encoder: FrameEncoder::new(me),
+            intervals: None,
+            telemetry: None,
+            events: Vec::new(),
+            params,
+        }
+    }
+
+    pub fn params(&self) -> &DaemonParams {
+        &self.params
+    }
+
+    pub fn peer(&self) -> &PeerTracker {
+        &self.peer
+    }
+
+    /// The vehicle state, once an autopilot has been discovered.
+    pub fn state(&self) -> Option<&VehicleState> {
+        self.telemetry.as_ref().map(TelemetryDecoder::state)
+    }
+
+    fn t_s(&self) -> Option<f64> {
+        self.state().and_then(|s| s.t_s)
+    }
+
+    fn emit(&mut self, event: &'static str, d: serde_json::Value) {
+        let e = Event {
+            t_s: self.t_s(),
+            event,
+            detail: detail(d),
+        };
+        self.events.push(e);
+    }
+
+    pub fn drain_events(&mut self) -> Vec<Event> {
+        std::mem::take(&mut self.events)
+    }
+
+    /// Our HEARTBEAT: an onboard controller, not an autopilot.
+    pub fn heartbeat(&mut self) -> Vec<u8> {
+        self.encoder.encode(&MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode: 0,
+            mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+            base_mode: MavModeFlag::empty(),
+            system_status: MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        }))
+    }
+
+    /// Handles one received frame; returns frames to send.
+    pub fn on_frame(&mut self, frame: Frame, now: Instant) -> Vec<Vec<u8>> {
+        let (verdict, event) = self.peer.accept(&frame, now);
+        if let Some(e) = event {
+            self.on_peer_event(e, now);
+        }
+        if verdict == Verdict::Ignored {
+            return Vec::new();
+        }
+        if let Some(im) = self.intervals.as_mut() {
+            im.on_message(frame.message.message_id());
+            if let MavMessage::COMMAND_ACK(ack) = &frame.message {
+                if let Some(e) = im.on_ack(ack) {
+                    self.on_interval_event(e);
+                }
+            }
+        }
+        if let Some(tel) = self.telemetry.as_mut() {
+            tel.apply(&frame.message);
+            let events = tel.drain_events();
+            for e in events {
+                self.on_telemetry_event(e, now);
+            }
+        }
+        self.poll_intervals(now)
+    }
+
+    /// Advances timers; returns frames to send.
+    pub fn on_tick(&mut self, now: Instant) -> Vec<Vec<u8>> {
+        if let Some(e) = self.peer.poll(now) {
+            self.on_peer_event(e, now);
+        }
+        self.poll_intervals(now)
+    }
+
+    fn poll_intervals(&mut self, now: Instant) -> Vec<Vec<u8>> {
+        let mut out = Vec::new();
+        if !self.peer.is_alive() {
+            return out;
+        }
+        if let Some(im) = self.intervals.as_mut() {
+            let (msg, events) = im.poll(now);
+            if let Some(m) = msg {
+                out.push(self.encoder.encode(&m));
+            }
+            for e in events {
+                self.on_interval_event(e);
+            }
+        }
+        out
+    }
+
+    fn on_peer_event(&mut self, e: PeerEvent, now: Instant) {
+        match e {
+            PeerEvent::Discovered(ap) => {
+                tracing::info!(autopilot = %ap.addr, flavour = ?ap.flavour, vehicle_type = ap.vehicle_type, "autopilot discovered");
+                self.intervals = Some(IntervalManager::new(
+                    ap,
+                    &self.params.link,
+                    &self.params.telemetry,
+                    now,
+                ));
+                self.telemetry = Some(TelemetryDecoder::new(ap.flavour, &self.params.telemetry));
+                self.emit(
+                    "connected",
+                    json!({
+                        "system_id": ap.addr.system.0,
+                        "component_id": ap.addr.component.0,
+                        "flavour": ap.flavour,
+                        "vehicle_type": ap.vehicle_type,
+                    }),
+                );
+            }
+            PeerEvent::HeartbeatLost { silent_for } => {
+                tracing::warn!(
+                    silent_for_s = silent_for.as_secs_f64(),
+                    "autopilot heartbeat lost"
+                );
+                self.emit(
+                    "link_lost",
+                    json!({ "silent_for_s": silent_for.as_secs_f64() }),
+                );
+            }
+            PeerEvent::HeartbeatRegained { silent_for } => {
+                tracing::info!(
+                    silent_for_s = silent_for.as_secs_f64(),
+                    "autopilot heartbeat back"
+                );
+                // It may have rebooted or the link been re-established: intervals
+                // are per link and lost on reboot, so ask for everything again.
+                if let Some(im) = self.intervals.as_mut() {
+                    im.restart(now);
+                }
+                self.emit(
+                    "link_regained",
+                    json!({ "silent_for_s": silent_for.as_secs_f64() }),
+                );
+            }
+        }
+    }
+
+    fn on_interval_event(&mut self, e: IntervalEvent) {
+        match e {
+            IntervalEvent::Accepted { name } => {
+                tracing::debug!(stream = name, "message interval accepted")
+            }
+            IntervalEvent::Refused { name, result } => {
+                tracing::warn!(stream = name, result = ?result, "autopilot refused the message interval");
+                self.emit(
+                    "stream_refused",
+                    json!({ "stream": name, "result": format!("{result:?}") }),
+                );
+            }
+            IntervalEvent::NoAck { name } => {
+                tracing::warn!(
+                    stream = name,
+                    "no COMMAND_ACK for the message interval after every retry"
+                );
+            }
+            IntervalEvent::Rerequested {
+                name,
+                observed_hz,
+                requested_hz,
+            } => tracing::info!(
+                stream = name,
+                observed_hz,
+                requested_hz,
+                "stream below its rate; requested again"
+            ),
+            IntervalEvent::Absent { name, optional } => {
+                if optional {
+                    tracing::info!(
+                        stream = name,
+                        "stream not sent by this autopilot (sensor absent?)"
+                    );
+                } else {
+                    tracing::warn!(stream = name, "required stream is not arriving");
+                }
+                self.emit(
+                    "stream_absent",
+                    json!({ "stream": name, "optional": optional }),
+                );
+            }
+            IntervalEvent::Returned { name, observed_hz } => {
+                tracing::info!(stream = name, observed_hz, "stream arriving again");
+            }
+        }
+    }
+
+    fn on_telemetry_event(&mut self, e: TelemetryEvent, now: Instant) {
+        match e {
+            TelemetryEvent::ReferenceSet(r) => {
+                tracing::info!(
+                    lat_deg = r.origin.lat_deg(),
+                    lon_deg = r.origin.lon_deg(),
+                    alt_m = r.origin.alt_m,
+                    "local frame origin set from HOME_POSITION"
+                );
+                self.emit("reference_set", json!({ "lat_deg": r.origin.lat_deg(), "lon_deg": r.origin.lon_deg(), "alt_m": r.origin.alt_m }));
+            }
+            TelemetryEvent::ReferenceMoved { to, moved_m, .. } => {
+                tracing::warn!(moved_m, "home moved; local frame re-anchored");
+                self.emit("reference_set", json!({ "lat_deg": to.origin.lat_deg(), "lon_deg": to.origin.lon_deg(), "alt_m": to.origin.alt_m, "moved_m": moved_m }));
+            }
+            TelemetryEvent::VehicleRebooted { from_t_s, to_t_s } => {
+                tracing::warn!(
+                    from_t_s,
+                    to_t_s,
+                    "vehicle clock went backwards: autopilot rebooted; state cleared"
+                );
+                if let Some(im) = self.intervals.as_mut() {
+                    im.restart(now);
+                }
+                self.emit(
+                    "vehicle_rebooted",
+                    json!({ "from_t_s": from_t_s, "to_t_s": to_t_s }),
+                );
+            }
+            TelemetryEvent::StatusText { severity, text } => {
+                tracing::info!(severity, text = %text, "autopilot says");
+            }
+        }
+    }
+
+    /// Everything worth writing to the snapshot file.
+    pub fn snapshot(&self, link: &LinkStats) -> serde_json::Value {
+        json!({
+            "autopilot": self.peer.autopilot(),
+            "heartbeat_alive": self.peer.is_alive(),
+            "peer": self.peer.stats(),
+            "link": link,
+            "telemetry": self.telemetry.as_ref().map(TelemetryDecoder::stats),
+            "streams": self.intervals.as_ref().map(IntervalManager::health),
+            "state": self.state().map(VehicleState::to_json),
+        })
+    }
+
+    fn log_state(&self) {
+        let Some(s) = self.state() else {
+            tracing::info!("waiting for an autopilot heartbeat");
+            return;
+        };
+        let pos = s.position.as_ref().map(|p| p.value);
+        tracing::info!(
+            t_s = s.t_s.unwrap_or(f64::NAN),
+            lat_deg = pos.map_or(f64::NAN, |p| p.geodetic.lat_deg()),
+            lon_deg = pos.map_or(f64::NAN, |p| p.geodetic.lon_deg()),
+            height_m = pos.and_then(|p| p.height_m).unwrap_or(f64::NAN),
+            airspeed_mps = s.airspeed_mps.map_or(f64::NAN, |v| v.value),
+            rpm = s.engine_rpm.map_or(f64::NAN, |v| v.value.rpm),
+            throttle = s.throttle.map_or(f64::NAN, |v| v.value.frac),
+            accel_x_mps2 = s.accel.map_or(f64::NAN, |v| v.value.accel_body_frd_mps2.x),
+            mode = s.mode.as_ref().map_or("?", |m| m.value.name.as_str()),
+            armed = s.mode.as_ref().is_some_and(|m| m.value.armed),
+            "vehicle"
+        );
+    }
+
+    fn log_health(&self, link: &LinkStats) {
+        let d = link.decoder;
+        tracing::info!(
+            frames_ok = d.frames_ok,
+            bad_crc = d.bad_crc,
+            unknown = d.unknown_message,
+            undecodable = d.undecodable,
+            truncated = d.truncated,
+            bytes_skipped = d.bytes_skipped,
+            foreign = self.peer.stats().foreign_frames,
+            dropped_inbound = link.dropped_inbound,
+            reconnects = link.connects.saturating_sub(1),
+            "link health"
+        );
+        if let Some(im) = &self.intervals {
+            for h in im.health() {
+                tracing::debug!(stream = h.name, requested_hz = h.requested_hz, observed_hz = h.observed_hz.unwrap_or(f64::NAN), state = ?h.state, "stream");
+            }
+        }
+    }
+}
+
+/// Where `run` writes what it sees.
+#[derive(Debug, Default)]
+pub struct Outputs {
+    /// Events file, one JSON object a line (appended).
+    pub events_file: Option<PathBuf>,
+    /// Rewritten every second with the whole state.
+    pub snapshot_file: Option<PathBuf>,
+    /// In-process observers (tests).
+    pub events_tx: Option<mpsc::UnboundedSender<Event>>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum DaemonError {
+    #[error("cannot open the events file {}: {source}", path.display())]
+    EventsFile {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// Runs the session over `link` until `shutdown` completes or the link task ends.
+///
+/// # Errors
+/// The events file cannot be opened.
+pub async fn run(
+    mut session: Session,
+    mut link: Link,
+    shutdown: impl std::future::Future<Output = ()>,
+    outputs: Outputs,
+) -> Result<(), DaemonError> {
+    let mut events_file = match &outputs.events_file {
+        Some(path) => Some(
+            File::options()
+                .create(true)
+                .append(true)
+                .open(path)
+                .map_err(|source| DaemonError::EventsFile {
+                    path: path.clone(),
+                    source,
+                })?,
+        ),
+        None => None,
+    };
+    let mut heartbeat = tokio::time::interval(Duration::from_secs_f64(
+        1.0 / session.params.link.heartbeat_rate_hz,
+    ));
+    heartbeat.set_missed_tick_behavior(MissedTickBehavior::Delay);
+    let mut poll = tokio::time::interval(POLL_PERIOD);
+    poll.set_missed_tick_behavior(MissedTickBehavior::Delay);
+    let mut report = tokio::time::interval(REPORT_PERIOD);
+    report.set_missed_tick_behavior(MissedTickBehavior::Delay);
+    let mut reports: u64 = 0;
+    tokio::pin!(shutdown);
+    loop {
+        let out = tokio::select! {
+            () = &mut shutdown => break,
+            frame = link.frames.recv() => match frame {
+                Some(f) => session.on_frame(f, Instant::now()),
+                None => break,
+            },
+            _ = heartbeat.tick() => vec![session.heartbeat()],
+            _ = poll.tick() => session.on_tick(Instant::now()),
+            _ = report.tick() => {
+                reports += 1;
+                session.log_state();
+                let stats = link.stats();
+                if reports % HEALTH_LOG_EVERY_REPORTS == 0 {
+                    session.log_health(&stats);
+                }
+                write_snapshot(&outputs, &session, &stats);
+                Vec::new()
+            }
+        };
+        for bytes in out {
+            link.send(bytes);
+        }
+        for e in session.drain_events() {
+            if let Some(f) = events_file.as_mut() {
+                if let Err(err) = serde_json::to_writer(&mut *f, &e)
+                    .map_err(std::io::Error::from)
+                    .and_then(|()| f.write_all(b"\n"))
+                {
+                    tracing::error!(error = %err, "cannot write the events file");
+                }
+            }
+            if let Some(tx) = &outputs.events_tx {
+                // A test that stopped listening is not the daemon's problem.
+                let _ = tx.send(e);
+            }
+        }
+    }
+    write_snapshot(&outputs, &session, &link.stats());
+    Ok(())
+}
+
+/// Writes the snapshot atomically (temp file + rename) so a reader never sees
+/// half of it. Failures are logged, never fatal.
+fn write_snapshot(outputs: &Outputs, session: &Session, stats: &LinkStats) {
+    let Some(path) = &outputs.snapshot_file else {
+        return;
+    };
+    let tmp = path.with_extension("tmp");
+    let body = session.snapshot(stats);
+    let result = std::fs::write(&tmp, serde_json::to_vec_pretty(&body).unwrap_or_default())
+        .and_then(|()| std::fs::rename(&tmp, path));
+    if let Err(e) = result {
+        tracing::warn!(path = %path.display(), error = %e, "cannot write the snapshot");
+    }
+}

@@ -1,0 +1,14 @@
+//! The MAVLink link: connection strings, framing, transports with reconnect,
+//! autopilot discovery and heartbeat tracking, message-interval requests.
+
+pub mod conn;
+pub mod frame;
+pub mod ids;
+pub mod intervals;
+pub mod peer;
+pub mod transport;
+
+pub use conn::{ConnectionString, ConnectionStringError};
+pub use frame::{Frame, FrameDecoder, FrameEncoder, FrameStats, MavMessage};
+pub use ids::{ComponentAddr, ComponentId, SystemId};
+pub use peer::{Autopilot, Flavour, PeerEvent, PeerTracker};

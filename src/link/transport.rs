@@ -1,0 +1,344 @@
+//! Transports: one task owns the socket or serial port, decodes frames into a
+//! bounded channel and writes what it is given. TCP and serial links that drop
+//! are re-established with exponential backoff; UDP never "drops".
+//!
+//! The task ends when the [`Link`] is dropped (its sender closes).
+
+use std::net::SocketAddr;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use serde::Serialize;
+use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
+use tokio::net::{TcpListener, TcpStream, UdpSocket};
+use tokio::sync::mpsc;
+
+use super::conn::ConnectionString;
+use super::frame::{Frame, FrameDecoder, FrameStats};
+
+/// Frames waiting for the daemon. Under a flood the oldest work is not
+/// queued without bound: new frames are dropped and counted.
+const INBOUND_CAPACITY: usize = 1024;
+const OUTBOUND_CAPACITY: usize = 256;
+const READ_BUFFER_LEN: usize = 4096;
+
+/// Link counters for logs and the snapshot.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct LinkStats {
+    pub decoder: FrameStats,
+    pub bytes_in: u64,
+    pub bytes_out: u64,
+    pub frames_out: u64,
+    /// Successful opens of the transport (1 for a link that never dropped).
+    pub connects: u64,
+    pub disconnects: u64,
+    /// Frames dropped because the daemon fell behind.
+    pub dropped_inbound: u64,
+    /// Frames not sent: no peer yet (udpin before the first datagram) or not connected.
+    pub unsent_outbound: u64,
+    pub connected: bool,
+    pub last_error: Option<String>,
+}
+
+/// Reconnection delays.
+#[derive(Debug, Clone, Copy)]
+pub struct Backoff {
+    pub min: Duration,
+    pub max: Duration,
+}
+
+/// The daemon's end of a link.
+#[derive(Debug)]
+pub struct Link {
+    pub frames: mpsc::Receiver<Frame>,
+    pub outgoing: mpsc::Sender<Vec<u8>>,
+    pub stats: Arc<Mutex<LinkStats>>,
+}
+
+impl Link {
+    /// Starts the transport task for `conn`.
+    pub fn spawn(conn: ConnectionString, backoff: Backoff) -> Link {
+        let (frames_tx, frames) = mpsc::channel(INBOUND_CAPACITY);
+        let (outgoing, out_rx) = mpsc::channel(OUTBOUND_CAPACITY);
+        let stats = Arc::new(Mutex::new(LinkStats::default()));
+        tokio::spawn(run(conn, backoff, frames_tx, out_rx, Arc::clone(&stats)));
+        Link {
+            frames,
+            outgoing,
+            stats,
+        }
+    }
+
+    /// A link made of channels (tests and in-process simulation).
+    pub fn from_channels(frames: mpsc::Receiver<Frame>, outgoing: mpsc::Sender<Vec<u8>>) -> Link {
+        Link {
+            frames,
+            outgoing,
+            stats: Arc::new(Mutex::new(LinkStats::default())),
+        }
+    }
+
+    /// Queues bytes for sending; a full queue drops them (counted), never blocks.
+    pub fn send(&self, bytes: Vec<u8>) {
+        if self.outgoing.try_send(bytes).is_err() {
+            with(&self.stats, |s| s.unsent_outbound += 1);
+        }
+    }
+
+    pub fn stats(&self) -> LinkStats {
+        self.stats.lock().map(|s| s.clone()).unwrap_or_default()
+    }
+}
+
+/// Updates the shared counters; a poisoned lock (a panicked holder) only
+/// costs the update.
+fn with(stats: &Mutex<LinkStats>, f: impl FnOnce(&mut LinkStats)) {
+    if let Ok(mut s) = stats.lock() {
+        f(&mut s);
+    }
+}
+
+enum Io {
+    Udp {
+        socket: UdpSocket,
+        /// Where replies go: fixed for udpout, the last sender for udpin.
+        peer: Option<SocketAddr>,
+        learn_peer: bool,
+    },
+    Tcp(TcpStream),
+    Serial(tokio_serial::SerialStream),
+}
+
+/// Why a pump stopped.
+enum Stop {
+    /// The daemon dropped the link: end the task.
+    Shutdown,
+    /// The transport failed or closed: reconnect.
+    Dropped(String),
+}
+
+async fn open(conn: &ConnectionString) -> std::io::Result<Io> {
+    match conn {
+        ConnectionString::UdpIn { .. } => {
+            let socket = UdpSocket::bind(conn.socket_address().unwrap_or_default()).await?;
+            Ok(Io::Udp {
+                socket,
+                peer: None,
+                learn_peer: true,
+            })
+        }
+        ConnectionString::UdpOut { .. } => {
+            let target = tokio::net::lookup_host(conn.socket_address().unwrap_or_default())
+                .await?
+                .next()
+                .ok_or_else(|| {
+                    std::io::Error::new(std::io::ErrorKind::NotFound, "host did not resolve")
+                })?;
+            let local: SocketAddr = if target.is_ipv4() {
+                "0.0.0.0:0".parse().map_err(std::io::Error::other)?
+            } else {
+                "[::]:0".parse().map_err(std::io::Error::other)?
+            };
+            let socket = UdpSocket::bind(local).await?;
+            Ok(Io::Udp {
+                socket,
+                peer: Some(target),
+                learn_peer: false,
+            })
+        }
+        ConnectionString::TcpOut { .. } => {
+            let stream = TcpStream::connect(conn.socket_address().unwrap_or_default()).await?;
+            stream.set_nodelay(true)?;
+            Ok(Io::Tcp(stream))
+        }
+        ConnectionString::TcpIn { .. } => {
+            let listener = TcpListener::bind(conn.socket_address().unwrap_or_default()).await?;
+            let (stream, from) = listener.accept().await?;
+            tracing::info!(%from, "TCP client connected");
+            stream.set_nodelay(true)?;
+            Ok(Io::Tcp(stream))
+        }
+        ConnectionString::Serial { path, baud } => {
+            let port = tokio_serial::SerialStream::open(&tokio_serial::new(path, *baud))
+                .map_err(std::io::Error::other)?;
+            Ok(Io::Serial(port))
+        }
+    }
+}
+
+async fn run(
+    conn: ConnectionString,
+    backoff: Backoff,
+    frames_tx: mpsc::Sender<Frame>,
+    mut out_rx: mpsc::Receiver<Vec<u8>>,
+    stats: Arc<Mutex<LinkStats>>,
+) {
+    let mut decoder = FrameDecoder::new();
+    let mut delay = backoff.min;
+    loop {
+        match open(&conn).await {
+            Ok(io) => {
+                delay = backoff.min;
+                with(&stats, |s| {
+                    s.connects += 1;
+                    s.connected = true;
+                });
+                tracing::info!(link = %conn, "link open");
+                let stop = match io {
+                    Io::Udp {
+                        socket,
+                        peer,
+                        learn_peer,
+                    } => {
+                        pump_udp(
+                            socket,
+                            peer,
+                            learn_peer,
+                            &mut decoder,
+                            &frames_tx,
+                            &mut out_rx,
+                            &stats,
+                        )
+                        .await
+                    }
+                    Io::Tcp(stream) => {
+                        pump_stream(stream, &mut decoder, &frames_tx, &mut out_rx, &stats).await
+                    }
+                    Io::Serial(port) => {
+                        pump_stream(port, &mut decoder, &frames_tx, &mut out_rx, &stats).await
+                    }
+                };
+                with(&stats, |s| s.connected = false);
+                match stop {
+                    Stop::Shutdown => return,
+                    Stop::Dropped(why) => {
+                        with(&stats, |s| {
+                            s.disconnects += 1;
+                            s.last_error = Some(why.clone());
+                        });
+                        tracing::warn!(link = %conn, reason = %why, "link dropped; reconnecting");
+                    }
+                }
+            }
+            Err(e) => {
+                with(&stats, |s| s.last_error = Some(e.to_string()));
+                tracing::warn!(link = %conn, error = %e, retry_in_s = delay.as_secs_f64(), "cannot open link");
+            }
+        }
+        // Wait before retrying, discarding what the daemon sends meanwhile,
+        // and end if the daemon goes away.
+        let wait = tokio::time::sleep(delay);
+        tokio::pin!(wait);
+        loop {
+            tokio::select! {
+                () = &mut wait => break,
+                msg = out_rx.recv() => match msg {
+                    Some(_) => with(&stats, |s| s.unsent_outbound += 1),
+                    None => return,
+                },
+            }
+        }
+        delay = (delay * 2).min(backoff.max);
+    }
+}
+
+/// Hands decoded frames to the daemon; `false` when the daemon has gone.
+fn deliver(
+    decoder: &mut FrameDecoder,
+    frames_tx: &mpsc::Sender<Frame>,
+    stats: &Mutex<LinkStats>,
+) -> bool {
+    let mut dropped = 0;
+    let mut open = true;
+    while let Some(frame) = decoder.next_frame() {
+        match frames_tx.try_send(frame) {
+            Ok(()) => {}
+            Err(mpsc::error::TrySendError::Full(_)) => dropped += 1,
+            Err(mpsc::error::TrySendError::Closed(_)) => open = false,
+        }
+    }
+    let decoded = decoder.stats();
+    with(stats, |s| {
+        s.decoder = decoded;
+        s.dropped_inbound += dropped;
+    });
+    open
+}
+
+async fn pump_udp(
+    socket: UdpSocket,
+    mut peer: Option<SocketAddr>,
+    learn_peer: bool,
+    decoder: &mut FrameDecoder,
+    frames_tx: &mpsc::Sender<Frame>,
+    out_rx: &mut mpsc::Receiver<Vec<u8>>,
+    stats: &Mutex<LinkStats>,
+) -> Stop {
+    let mut buf = vec![0u8; 65_536];
+    loop {
+        tokio::select! {
+            r = socket.recv_from(&mut buf) => match r {
+                Ok((n, from)) => {
+                    if learn_peer {
+                        peer = Some(from);
+                    }
+                    with(stats, |s| s.bytes_in += n as u64);
+                    decoder.push(&buf[..n]);
+                    let open = deliver(decoder, frames_tx, stats);
+                    decoder.end_of_datagram();
+                    if !open {
+                        return Stop::Shutdown;
+                    }
+                }
+                // ICMP "port unreachable" from a peer that is not up yet
+                // surfaces here on Linux: transient, keep the socket.
+                Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => {}
+                Err(e) => return Stop::Dropped(e.to_string()),
+            },
+            msg = out_rx.recv() => match msg {
+                None => return Stop::Shutdown,
+                Some(bytes) => match peer {
+                    Some(to) => match socket.send_to(&bytes, to).await {
+                        Ok(n) => with(stats, |s| { s.bytes_out += n as u64; s.frames_out += 1; }),
+                        Err(e) => {
+                            with(stats, |s| { s.unsent_outbound += 1; s.last_error = Some(e.to_string()); });
+                        }
+                    },
+                    None => with(stats, |s| s.unsent_outbound += 1),
+                },
+            },
+        }
+    }
+}
+
+async fn pump_stream<S: AsyncRead + AsyncWrite + Unpin>(
+    mut io: S,
+    decoder: &mut FrameDecoder,
+    frames_tx: &mpsc::Sender<Frame>,
+    out_rx: &mut mpsc::Receiver<Vec<u8>>,
+    stats: &Mutex<LinkStats>,
+) -> Stop {
+    let mut buf = vec![0u8; READ_BUFFER_LEN];
+    loop {
+        tokio::select! {
+            r = io.read(&mut buf) => match r {
+                Ok(0) => return Stop::Dropped("closed by peer".into()),
+                Ok(n) => {
+                    with(stats, |s| s.bytes_in += n as u64);
+                    decoder.push(&buf[..n]);
+                    if !deliver(decoder, frames_tx, stats) {
+                        return Stop::Shutdown;
+                    }
+                }
+                Err(e) => return Stop::Dropped(e.to_string()),
+            },
+            msg = out_rx.recv() => match msg {
+                None => return Stop::Shutdown,
+                Some(bytes) => match io.write_all(&bytes).await {
+                    Ok(()) => with(stats, |s| { s.bytes_out += bytes.len() as u64; s.frames_out += 1; }),
+                    Err(e) => return Stop::Dropped(e.to_string()),
+                },
+            },
+        }
+    }
+}

@@ -1,0 +1,248 @@
+//! `masc`: the engine-out landing daemon and its tools.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand, ValueEnum};
+
+use masc::daemon::{self, Outputs, Session};
+use masc::link::transport::{Backoff, Link};
+use masc::params::{AircraftProfile, DaemonParams, ParamError, Scenario, SiteSet};
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "masc",
+    version,
+    about = "Engine-out glide landing for fixed-wing aircraft, over MAVLink"
+)]
+struct Cli {
+    /// Log format: human-readable text or one JSON object a line.
+    #[arg(long, value_enum, default_value_t = LogFormat::Human, global = true)]
+    log_format: LogFormat,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum LogFormat {
+    Human,
+    Json,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run the daemon against an autopilot.
+    Run {
+        #[arg(long)]
+        params: PathBuf,
+        /// Overrides link.connect, e.g. udpin:0.0.0.0:14550.
+        #[arg(long)]
+        connect: Option<String>,
+        /// Sites file, or a scenario file whose sites to use.
+        #[arg(long)]
+        sites: Option<PathBuf>,
+        /// Append events (one JSON object a line) to this file.
+        #[arg(long)]
+        events: Option<PathBuf>,
+        /// Rewrite this file every second with the vehicle state and link health (JSON).
+        #[arg(long)]
+        snapshot: Option<PathBuf>,
+        /// Parameter override, `section.key=value`; may be repeated.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
+    },
+    /// Evaluate every site of a scenario from its failure state.
+    Plan {
+        #[arg(long)]
+        params: PathBuf,
+        #[arg(long)]
+        scenario: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Fly a scenario closed-loop on the built-in model.
+    Sim {
+        #[arg(long)]
+        params: PathBuf,
+        #[arg(long)]
+        scenario: PathBuf,
+        #[arg(long)]
+        json: bool,
+        #[arg(long)]
+        svg: Option<PathBuf>,
+        #[arg(long)]
+        report: Option<PathBuf>,
+    },
+    /// Validate a parameter file (and the profile and sites it names).
+    Check {
+        #[arg(long)]
+        params: PathBuf,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
+    },
+}
+
+#[derive(Debug, thiserror::Error)]
+enum CliError {
+    #[error(transparent)]
+    Params(#[from] ParamError),
+    #[error("bad override `{0}`: expected section.key=value")]
+    Override(String),
+    #[error(transparent)]
+    Daemon(#[from] daemon::DaemonError),
+    #[error("cannot start the runtime: {0}")]
+    Runtime(#[source] std::io::Error),
+    #[error("`masc {0}` needs the planner and the built-in model, which are not built yet (issue 3); nothing was flown")]
+    NotYet(&'static str),
+}
+
+fn parse_overrides(raw: &[String]) -> Result<Vec<(String, String)>, CliError> {
+    raw.iter()
+        .map(|kv| match kv.split_once('=') {
+            Some((k, v)) if !k.trim().is_empty() => {
+                Ok((k.trim().to_string(), v.trim().to_string()))
+            }
+            _ => Err(CliError::Override(kv.clone())),
+        })
+        .collect()
+}
+
+fn init_logging(format: LogFormat) {
+    use tracing_subscriber::EnvFilter;
+    let filter = EnvFilter::try_from_env("MASC_LOG").unwrap_or_else(|_| EnvFilter::new("info"));
+    let builder = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr);
+    match format {
+        LogFormat::Human => builder.init(),
+        LogFormat::Json => builder.json().init(),
+    }
+}
+
+/// Loads the parameter file and what it names, reporting every problem.
+fn load_all(
+    params: &Path,
+    overrides: &[(String, String)],
+    sites: Option<&Path>,
+) -> Result<(DaemonParams, AircraftProfile, Option<SiteSet>), ParamError> {
+    let p = DaemonParams::load(params, overrides)?;
+    let aircraft = AircraftProfile::load(&p.aircraft_path())?;
+    let sites_path = sites.map(Path::to_path_buf).or_else(|| p.sites_path());
+    let sites = sites_path.as_deref().map(SiteSet::load).transpose()?;
+    Ok((p, aircraft, sites))
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    init_logging(cli.log_format);
+    match real_main(cli.command) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            let mut msg = format!("error: {e}");
+            let mut source = std::error::Error::source(&e);
+            while let Some(s) = source {
+                msg.push_str(&format!("\n  caused by: {s}"));
+                source = s.source();
+            }
+            eprintln!("{msg}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn real_main(command: Command) -> Result<(), CliError> {
+    match command {
+        Command::Check { params, overrides } => {
+            let overrides = parse_overrides(&overrides)?;
+            let (p, aircraft, sites) = load_all(&params, &overrides, None)?;
+            println!("{}: ok", params.display());
+            println!(
+                "  link: {} as {}/{}",
+                p.link.connect, p.link.system_id, p.link.component_id
+            );
+            println!(
+                "  aircraft: {} ({})",
+                aircraft.name,
+                p.aircraft_path().display()
+            );
+            match sites {
+                Some(s) => println!("  sites: {} from {}", s.sites.len(), s.source.display()),
+                None => println!("  sites: none named (give them to `masc run --sites`)"),
+            }
+            Ok(())
+        }
+        Command::Run {
+            params,
+            connect,
+            sites,
+            events,
+            snapshot,
+            overrides,
+        } => {
+            let mut overrides = parse_overrides(&overrides)?;
+            if let Some(c) = connect {
+                overrides.push(("link.connect".into(), c));
+            }
+            let (p, aircraft, sites) = load_all(&params, &overrides, sites.as_deref())?;
+            tracing::info!(link = %p.link.connect, aircraft = %aircraft.name, sites = sites.as_ref().map_or(0, |s| s.sites.len()), "masc starting");
+            let runtime = tokio::runtime::Builder::new_multi_thread()
+                .worker_threads(2)
+                .enable_all()
+                .build()
+                .map_err(CliError::Runtime)?;
+            runtime.block_on(async move {
+                let backoff = Backoff {
+                    min: std::time::Duration::from_secs_f64(p.link.reconnect_backoff_min_s),
+                    max: std::time::Duration::from_secs_f64(p.link.reconnect_backoff_max_s),
+                };
+                let link = Link::spawn(p.link.connect.clone(), backoff);
+                let outputs = Outputs {
+                    events_file: events,
+                    snapshot_file: snapshot,
+                    events_tx: None,
+                };
+                daemon::run(Session::new(p), link, shutdown_signal(), outputs).await
+            })?;
+            tracing::info!("masc stopped");
+            Ok(())
+        }
+        Command::Plan {
+            params, scenario, ..
+        } => {
+            DaemonParams::load(&params, &[])?;
+            Scenario::load(&scenario)?;
+            Err(CliError::NotYet("plan"))
+        }
+        Command::Sim {
+            params, scenario, ..
+        } => {
+            DaemonParams::load(&params, &[])?;
+            Scenario::load(&scenario)?;
+            Err(CliError::NotYet("sim"))
+        }
+    }
+}
+
+/// Completes on SIGINT or SIGTERM.
+async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = tokio::signal::ctrl_c() => {},
+                    _ = term.recv() => {},
+                }
+            }
+            Err(_) => {
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+    }
+    tracing::info!("shutdown requested");
+}

@@ -1,0 +1,513 @@
+//! The daemon's parameter file (`params/masc.toml`), loaded in layers: the
+//! file, then environment variables `MASC__SECTION__KEY`, then command-line
+//! overrides `section.key=value`. Every key is documented in the shipped file.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use super::check::{from_config, Checker, ParamError};
+use crate::link::ConnectionString;
+
+/// All daemon parameters, in SI units (degrees only where a person types them).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DaemonParams {
+    pub link: LinkParams,
+    pub telemetry: TelemetryParams,
+    pub monitor: MonitorParams,
+    pub envelope: EnvelopeParams,
+    pub guidance: GuidanceParams,
+    pub control: ControlParams,
+    pub planner: PlannerParams,
+    /// Where the file was read from; relative paths inside it resolve here.
+    #[serde(skip)]
+    pub source: PathBuf,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LinkParams {
+    pub connect: ConnectionString,
+    pub system_id: u8,
+    pub component_id: u8,
+    /// 0 = follow the first autopilot heard.
+    pub autopilot_system_id: u8,
+    pub heartbeat_rate_hz: f64,
+    pub heartbeat_timeout_s: f64,
+    pub reconnect_backoff_min_s: f64,
+    pub reconnect_backoff_max_s: f64,
+    pub command_ack_timeout_s: f64,
+    pub command_retries: u32,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TelemetryParams {
+    pub attitude_rate_hz: f64,
+    pub position_rate_hz: f64,
+    pub imu_rate_hz: f64,
+    pub rpm_rate_hz: f64,
+    pub vfr_hud_rate_hz: f64,
+    pub wind_rate_hz: f64,
+    pub servo_output_rate_hz: f64,
+    pub status_rate_hz: f64,
+    pub rate_check_period_s: f64,
+    pub rate_tolerance_frac: f64,
+    pub stale_after_s: f64,
+    /// "home" (the autopilot's HOME_POSITION) or "configured".
+    pub origin: OriginSource,
+    pub origin_lat_deg: Option<f64>,
+    pub origin_lon_deg: Option<f64>,
+    pub origin_alt_m: Option<f64>,
+    /// Output channel (1–8) that drives the throttle; 0 = none (use VFR_HUD).
+    pub throttle_servo_channel: u8,
+    pub throttle_pwm_min_us: f64,
+    pub throttle_pwm_max_us: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OriginSource {
+    Home,
+    Configured,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MonitorParams {
+    pub rpm_ratio_failed: f64,
+    pub throttle_idle_frac: f64,
+    pub suspect_persistence_s: f64,
+    pub failed_persistence_s: f64,
+    pub accel_only_persistence_s: f64,
+    pub recovery_persistence_s: f64,
+    pub min_height_above_ground_m: f64,
+    pub on_recovery: RecoveryAction,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RecoveryAction {
+    HandBack,
+    ContinueGlide,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnvelopeParams {
+    pub bank_max_deg: f64,
+    pub pitch_min_deg: f64,
+    pub pitch_max_deg: f64,
+    pub min_airspeed_over_stall_frac: f64,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GuidanceParams {
+    pub lookahead_m: f64,
+    pub loiter_lead_angle_deg: f64,
+    pub phase_hysteresis_m: f64,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControlParams {
+    pub setpoint_rate_hz: f64,
+    pub course_kp_rad_per_rad: f64,
+    pub course_ki_rad_per_rad_s: f64,
+    pub speed_kp_rad_per_mps: f64,
+    pub speed_ki_rad_per_mps_s: f64,
+    pub antiwindup_alpha: f64,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlannerParams {
+    /// Profile name: `aircraft/<name>.toml` next to this file.
+    pub aircraft: String,
+    /// Sites file, relative to this file; empty = none (give one with --sites).
+    pub sites_file: String,
+    pub step_s: f64,
+    pub replan_period_s: f64,
+    pub arrival_margin_min_m: f64,
+    pub max_glide_time_s: f64,
+    pub selection: SiteSelection,
+    pub wind_samples: u32,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SiteSelection {
+    ShortestTime,
+    LargestMargin,
+}
+
+impl DaemonParams {
+    /// Loads `file`, then `MASC__SECTION__KEY` environment variables, then
+    /// `overrides` (`section.key=value`), and validates the result.
+    ///
+    /// # Errors
+    /// The file cannot be read or parsed, a key is unknown or of the wrong type,
+    /// or a value is out of range (all such values are reported together).
+    pub fn load(file: &Path, overrides: &[(String, String)]) -> Result<Self, ParamError> {
+        Self::load_with_env(file, overrides, std::env::vars())
+    }
+
+    /// [`DaemonParams::load`] with the environment given explicitly (tests).
+    ///
+    /// # Errors
+    /// As [`DaemonParams::load`].
+    pub fn load_with_env(
+        file: &Path,
+        overrides: &[(String, String)],
+        env: impl IntoIterator<Item = (String, String)>,
+    ) -> Result<Self, ParamError> {
+        let env: config::Map<String, String> = env
+            .into_iter()
+            .filter(|(k, _)| k.starts_with("MASC__"))
+            .collect();
+        let mut builder = config::Config::builder()
+            .add_source(config::File::from(file).format(config::FileFormat::Toml))
+            .add_source(
+                config::Environment::with_prefix("MASC")
+                    .prefix_separator("__")
+                    .separator("__")
+                    .try_parsing(true)
+                    .source(Some(env)),
+            );
+        for (key, value) in overrides {
+            builder = builder
+                .set_override(key.as_str(), value.as_str())
+                .map_err(|e| from_config(file, e))?;
+        }
+        let merged = builder.build().map_err(|e| from_config(file, e))?;
+        let mut params: DaemonParams =
+            merged.try_deserialize().map_err(|e| from_config(file, e))?;
+        params.source = file.to_path_buf();
+        params.validate()?;
+        Ok(params)
+    }
+
+    /// Directory that relative paths in the file are resolved against.
+    pub fn base_dir(&self) -> &Path {
+        self.source.parent().unwrap_or_else(|| Path::new("."))
+    }
+
+    /// Path of the aircraft profile this file names.
+    pub fn aircraft_path(&self) -> PathBuf {
+        self.base_dir()
+            .join("aircraft")
+            .join(format!("{}.toml", self.planner.aircraft))
+    }
+
+    /// Path of the sites file, if one is named.
+    pub fn sites_path(&self) -> Option<PathBuf> {
+        (!self.planner.sites_file.is_empty())
+            .then(|| self.base_dir().join(&self.planner.sites_file))
+    }
+
+    fn validate(&self) -> Result<(), ParamError> {
+        let mut c = Checker::new(&self.source);
+        let l = &self.link;
+        c.range_int("link.system_id", l.system_id.into(), "", 1, 255);
+        c.range_int("link.component_id", l.component_id.into(), "", 1, 255);
+        c.range(
+            "link.heartbeat_rate_hz",
+            l.heartbeat_rate_hz,
+            "Hz",
+            0.2,
+            10.0,
+        );
+        c.range(
+            "link.heartbeat_timeout_s",
+            l.heartbeat_timeout_s,
+            "s",
+            1.0,
+            30.0,
+        );
+        c.range(
+            "link.reconnect_backoff_min_s",
+            l.reconnect_backoff_min_s,
+            "s",
+            0.05,
+            10.0,
+        );
+        c.range(
+            "link.reconnect_backoff_max_s",
+            l.reconnect_backoff_max_s,
+            "s",
+            0.05,
+            120.0,
+        );
+        if l.reconnect_backoff_max_s < l.reconnect_backoff_min_s {
+            c.invalid(
+                "link.reconnect_backoff_max_s",
+                l.reconnect_backoff_max_s,
+                format!(
+                    "must be at least link.reconnect_backoff_min_s ({} s)",
+                    l.reconnect_backoff_min_s
+                ),
+            );
+        }
+        c.range(
+            "link.command_ack_timeout_s",
+            l.command_ack_timeout_s,
+            "s",
+            0.05,
+            10.0,
+        );
+        c.range_int("link.command_retries", l.command_retries.into(), "", 0, 20);
+
+        let t = &self.telemetry;
+        // ArduPlane refuses intervals above its 50 Hz scheduler (measured: 50 Hz
+        // DENIED, 40 Hz honoured), so 40 Hz is the ceiling for every stream.
+        for (key, v) in [
+            ("telemetry.attitude_rate_hz", t.attitude_rate_hz),
+            ("telemetry.position_rate_hz", t.position_rate_hz),
+            ("telemetry.imu_rate_hz", t.imu_rate_hz),
+            ("telemetry.rpm_rate_hz", t.rpm_rate_hz),
+            ("telemetry.vfr_hud_rate_hz", t.vfr_hud_rate_hz),
+            ("telemetry.wind_rate_hz", t.wind_rate_hz),
+            ("telemetry.servo_output_rate_hz", t.servo_output_rate_hz),
+            ("telemetry.status_rate_hz", t.status_rate_hz),
+        ] {
+            c.range(key, v, "Hz", 0.5, 40.0);
+        }
+        c.range(
+            "telemetry.rate_check_period_s",
+            t.rate_check_period_s,
+            "s",
+            1.0,
+            60.0,
+        );
+        c.range(
+            "telemetry.rate_tolerance_frac",
+            t.rate_tolerance_frac,
+            "",
+            0.1,
+            1.0,
+        );
+        c.range("telemetry.stale_after_s", t.stale_after_s, "s", 0.05, 5.0);
+        match t.origin {
+            OriginSource::Configured => {
+                for (key, v) in [
+                    ("telemetry.origin_lat_deg", t.origin_lat_deg),
+                    ("telemetry.origin_lon_deg", t.origin_lon_deg),
+                    ("telemetry.origin_alt_m", t.origin_alt_m),
+                ] {
+                    if v.is_none() {
+                        c.invalid(
+                            key,
+                            "(absent)",
+                            "required when telemetry.origin = \"configured\"",
+                        );
+                    }
+                }
+            }
+            OriginSource::Home => {}
+        }
+        if let Some(v) = t.origin_lat_deg {
+            c.range("telemetry.origin_lat_deg", v, "deg", -90.0, 90.0);
+        }
+        if let Some(v) = t.origin_lon_deg {
+            c.range("telemetry.origin_lon_deg", v, "deg", -180.0, 180.0);
+        }
+        if let Some(v) = t.origin_alt_m {
+            c.range("telemetry.origin_alt_m", v, "m", -500.0, 9000.0);
+        }
+        c.range_int(
+            "telemetry.throttle_servo_channel",
+            t.throttle_servo_channel.into(),
+            "",
+            0,
+            8,
+        );
+        c.range(
+            "telemetry.throttle_pwm_min_us",
+            t.throttle_pwm_min_us,
+            "us",
+            500.0,
+            2500.0,
+        );
+        c.range(
+            "telemetry.throttle_pwm_max_us",
+            t.throttle_pwm_max_us,
+            "us",
+            500.0,
+            2500.0,
+        );
+        if t.throttle_pwm_max_us <= t.throttle_pwm_min_us {
+            c.invalid(
+                "telemetry.throttle_pwm_max_us",
+                t.throttle_pwm_max_us,
+                format!(
+                    "must exceed telemetry.throttle_pwm_min_us ({} us)",
+                    t.throttle_pwm_min_us
+                ),
+            );
+        }
+
+        let m = &self.monitor;
+        c.range(
+            "monitor.rpm_ratio_failed",
+            m.rpm_ratio_failed,
+            "",
+            0.01,
+            0.9,
+        );
+        c.range(
+            "monitor.throttle_idle_frac",
+            m.throttle_idle_frac,
+            "",
+            0.0,
+            0.5,
+        );
+        c.range(
+            "monitor.suspect_persistence_s",
+            m.suspect_persistence_s,
+            "s",
+            0.0,
+            5.0,
+        );
+        c.range(
+            "monitor.failed_persistence_s",
+            m.failed_persistence_s,
+            "s",
+            0.1,
+            10.0,
+        );
+        c.range(
+            "monitor.accel_only_persistence_s",
+            m.accel_only_persistence_s,
+            "s",
+            0.5,
+            20.0,
+        );
+        c.range(
+            "monitor.recovery_persistence_s",
+            m.recovery_persistence_s,
+            "s",
+            0.5,
+            30.0,
+        );
+        c.range(
+            "monitor.min_height_above_ground_m",
+            m.min_height_above_ground_m,
+            "m",
+            0.0,
+            500.0,
+        );
+
+        let e = &self.envelope;
+        c.range("envelope.bank_max_deg", e.bank_max_deg, "deg", 5.0, 60.0);
+        c.range("envelope.pitch_min_deg", e.pitch_min_deg, "deg", -45.0, 0.0);
+        c.range("envelope.pitch_max_deg", e.pitch_max_deg, "deg", 0.0, 30.0);
+        c.range(
+            "envelope.min_airspeed_over_stall_frac",
+            e.min_airspeed_over_stall_frac,
+            "",
+            1.05,
+            2.0,
+        );
+
+        let g = &self.guidance;
+        c.range("guidance.lookahead_m", g.lookahead_m, "m", 5.0, 2000.0);
+        c.range(
+            "guidance.loiter_lead_angle_deg",
+            g.loiter_lead_angle_deg,
+            "deg",
+            5.0,
+            90.0,
+        );
+        c.range(
+            "guidance.phase_hysteresis_m",
+            g.phase_hysteresis_m,
+            "m",
+            0.0,
+            200.0,
+        );
+
+        let k = &self.control;
+        c.range(
+            "control.setpoint_rate_hz",
+            k.setpoint_rate_hz,
+            "Hz",
+            10.0,
+            50.0,
+        );
+        c.range(
+            "control.course_kp_rad_per_rad",
+            k.course_kp_rad_per_rad,
+            "rad/rad",
+            0.0,
+            10.0,
+        );
+        c.range(
+            "control.course_ki_rad_per_rad_s",
+            k.course_ki_rad_per_rad_s,
+            "rad/(rad s)",
+            0.0,
+            5.0,
+        );
+        c.range(
+            "control.speed_kp_rad_per_mps",
+            k.speed_kp_rad_per_mps,
+            "rad/(m/s)",
+            0.0,
+            1.0,
+        );
+        c.range(
+            "control.speed_ki_rad_per_mps_s",
+            k.speed_ki_rad_per_mps_s,
+            "rad/(m/s s)",
+            0.0,
+            1.0,
+        );
+        c.range(
+            "control.antiwindup_alpha",
+            k.antiwindup_alpha,
+            "",
+            0.0,
+            0.95,
+        );
+
+        let p = &self.planner;
+        if p.aircraft.is_empty()
+            || !p
+                .aircraft
+                .chars()
+                .all(|ch| ch.is_ascii_alphanumeric() || ch == '-' || ch == '_')
+        {
+            c.invalid(
+                "planner.aircraft",
+                format!("{:?}", p.aircraft),
+                "must be a profile name (letters, digits, - and _) under aircraft/",
+            );
+        }
+        c.range("planner.step_s", p.step_s, "s", 0.01, 1.0);
+        c.range(
+            "planner.replan_period_s",
+            p.replan_period_s,
+            "s",
+            0.5,
+            120.0,
+        );
+        c.range(
+            "planner.arrival_margin_min_m",
+            p.arrival_margin_min_m,
+            "m",
+            0.0,
+            1000.0,
+        );
+        c.range(
+            "planner.max_glide_time_s",
+            p.max_glide_time_s,
+            "s",
+            60.0,
+            7200.0,
+        );
+        c.range_int("planner.wind_samples", p.wind_samples.into(), "", 1, 256);
+        c.finish()
+    }
+}

@@ -1,0 +1,521 @@
+//! Scenario files (one engine-out landing problem) and sites files (the
+//! candidate runways), in the format of ../shared/INTERFACES.md.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use super::check::{from_config, Checker, ParamError};
+use crate::geo::{Geodetic, LocalFrame, LocalPosition};
+use crate::units::{deg_to_rad, KTS_TO_MPS};
+
+/// Default runway length when a site gives none, m.
+pub const DEFAULT_RUNWAY_LENGTH_M: f64 = 1000.0;
+/// Default runway width when a site gives none, m.
+pub const DEFAULT_RUNWAY_WIDTH_M: f64 = 30.0;
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    pub name: String,
+    pub aircraft: String,
+    pub duration_s: f64,
+    pub origin: Origin,
+    pub terrain: Terrain,
+    pub initial: InitialState,
+    pub failure: FailureSpec,
+    #[serde(default)]
+    pub weather: Weather,
+    #[serde(rename = "site", default)]
+    pub sites: Vec<SiteSpec>,
+    #[serde(skip)]
+    pub source: PathBuf,
+}
+
+/// The local tangent-plane origin, as a person writes it.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Origin {
+    pub lat_deg: f64,
+    pub lon_deg: f64,
+    /// Above mean sea level (taken as above the WGS-84 ellipsoid).
+    pub alt_m: f64,
+}
+
+impl Origin {
+    pub fn geodetic(&self) -> Geodetic {
+        Geodetic::from_deg(self.lat_deg, self.lon_deg, self.alt_m)
+    }
+
+    pub fn frame(&self) -> LocalFrame {
+        LocalFrame::new(self.geodetic())
+    }
+}
+
+/// Flat ground at a height above the origin.
+#[derive(Debug, Clone, Copy, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Terrain {
+    pub height_m: f64,
+}
+
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitialState {
+    pub north_m: f64,
+    pub east_m: f64,
+    pub height_m: f64,
+    pub heading_deg: f64,
+    pub airspeed_mps: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FailureKind {
+    /// No thrust; RPM decays to windmilling or zero.
+    Stop,
+    /// Thrust scaled by `thrust_fraction`.
+    Partial,
+}
+
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FailureSpec {
+    pub at_s: f64,
+    pub kind: FailureKind,
+    #[serde(default)]
+    pub thrust_fraction: f64,
+}
+
+/// The paper's Table 2 columns; absent means calm.
+#[derive(Debug, Clone, Copy, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Weather {
+    /// Direction the wind blows from, true, degrees.
+    pub wind_from_deg: f64,
+    /// Steady wind speed at the start height, knots.
+    pub wind_speed_kts: f64,
+    /// 0–100, X-Plane's scale.
+    pub turbulence_pct: f64,
+    /// Peak gust above the steady speed, knots.
+    pub gust_increase_kts: f64,
+    /// Total change of wind direction from start height to the ground, degrees.
+    pub wind_shear_deg: f64,
+    pub seed: u64,
+}
+
+impl Weather {
+    pub fn wind_speed_mps(&self) -> f64 {
+        self.wind_speed_kts * KTS_TO_MPS
+    }
+}
+
+/// A candidate landing site as written: local (`north_m`, `east_m`,
+/// optional `height_m`) or geodetic (`lat_deg`, `lon_deg`, `alt_m`).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SiteSpec {
+    pub name: String,
+    pub north_m: Option<f64>,
+    pub east_m: Option<f64>,
+    pub height_m: Option<f64>,
+    pub lat_deg: Option<f64>,
+    pub lon_deg: Option<f64>,
+    pub alt_m: Option<f64>,
+    pub runway_heading_deg: f64,
+    pub length_m: Option<f64>,
+    pub width_m: Option<f64>,
+}
+
+/// Where a site's runway threshold is, in the form it was given.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SitePosition {
+    /// In the file's local frame; height above the origin.
+    Local(LocalPosition),
+    Geodetic(Geodetic),
+}
+
+/// A validated landing site.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Site {
+    pub name: String,
+    /// Runway threshold (the planner derives the touchdown aim point from it).
+    pub threshold: SitePosition,
+    /// Direction of landing, true, radians in [0, 2π).
+    pub runway_heading_rad: f64,
+    pub length_m: f64,
+    pub width_m: f64,
+}
+
+impl Site {
+    /// The threshold in `frame`. A local site is only meaningful in the frame
+    /// of the file that defined it, which the caller passes as `file_frame`.
+    pub fn threshold_local(
+        &self,
+        frame: &LocalFrame,
+        file_frame: Option<&LocalFrame>,
+    ) -> LocalPosition {
+        match self.threshold {
+            SitePosition::Geodetic(g) => frame.local_from_geodetic(&g),
+            SitePosition::Local(l) => match file_frame {
+                Some(ff) if ff != frame => frame.local_from_geodetic(&ff.geodetic_from_local(&l)),
+                _ => l,
+            },
+        }
+    }
+
+    /// The threshold as a geodetic position (needs the file's frame for local sites).
+    pub fn threshold_geodetic(&self, file_frame: Option<&LocalFrame>) -> Option<Geodetic> {
+        match (self.threshold, file_frame) {
+            (SitePosition::Geodetic(g), _) => Some(g),
+            (SitePosition::Local(l), Some(ff)) => Some(ff.geodetic_from_local(&l)),
+            (SitePosition::Local(_), None) => None,
+        }
+    }
+}
+
+/// The candidate sites for `masc run --sites`, from a sites file or from the
+/// `[origin]`, `[terrain]` and `[[site]]` tables of a scenario file.
+#[derive(Debug, Clone)]
+pub struct SiteSet {
+    pub origin: Option<Origin>,
+    pub terrain: Option<Terrain>,
+    pub sites: Vec<Site>,
+    pub source: PathBuf,
+}
+
+impl SiteSet {
+    pub fn frame(&self) -> Option<LocalFrame> {
+        self.origin.map(|o| o.frame())
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SitesFileRaw {
+    origin: Option<Origin>,
+    terrain: Option<Terrain>,
+    #[serde(rename = "site", default)]
+    sites: Vec<SiteSpec>,
+}
+
+/// Top-level keys that make a file a scenario rather than a sites file.
+const SCENARIO_KEYS: &[&str] = &[
+    "name",
+    "aircraft",
+    "duration_s",
+    "initial",
+    "failure",
+    "weather",
+];
+
+impl Scenario {
+    /// Loads and validates a scenario file.
+    ///
+    /// # Errors
+    /// Unreadable file, unknown key, wrong type, value out of range, or a site
+    /// that is neither local nor geodetic.
+    pub fn load(file: &Path) -> Result<Self, ParamError> {
+        let mut s: Scenario = super::load_toml(file)?;
+        s.source = file.to_path_buf();
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// The validated sites of this scenario.
+    pub fn sites(&self) -> Vec<Site> {
+        // Validation already resolved every site; this cannot fail afterwards.
+        let mut c = Checker::new(&self.source);
+        resolve_sites(
+            &mut c,
+            &self.sites,
+            Some(&self.origin),
+            self.terrain.height_m,
+        )
+    }
+
+    pub fn frame(&self) -> LocalFrame {
+        self.origin.frame()
+    }
+
+    /// Initial heading, radians.
+    pub fn initial_heading_rad(&self) -> f64 {
+        deg_to_rad(self.initial.heading_deg)
+    }
+
+    fn validate(&self) -> Result<(), ParamError> {
+        let mut c = Checker::new(&self.source);
+        if self.name.trim().is_empty() {
+            c.invalid("name", "\"\"", "must not be empty");
+        }
+        if self.aircraft.is_empty()
+            || !self
+                .aircraft
+                .chars()
+                .all(|ch| ch.is_ascii_alphanumeric() || ch == '-' || ch == '_')
+        {
+            c.invalid(
+                "aircraft",
+                format!("{:?}", self.aircraft),
+                "must be a profile name under params/aircraft/",
+            );
+        }
+        c.range("duration_s", self.duration_s, "s", 1.0, 86_400.0);
+        check_origin(&mut c, &self.origin);
+        c.range(
+            "terrain.height_m",
+            self.terrain.height_m,
+            "m",
+            -1000.0,
+            9000.0,
+        );
+        let i = &self.initial;
+        c.range("initial.north_m", i.north_m, "m", -500_000.0, 500_000.0);
+        c.range("initial.east_m", i.east_m, "m", -500_000.0, 500_000.0);
+        c.range("initial.height_m", i.height_m, "m", -1000.0, 20_000.0);
+        if i.height_m <= self.terrain.height_m {
+            c.invalid(
+                "initial.height_m",
+                i.height_m,
+                format!(
+                    "must be above terrain.height_m ({} m)",
+                    self.terrain.height_m
+                ),
+            );
+        }
+        c.range("initial.heading_deg", i.heading_deg, "deg", -360.0, 360.0);
+        c.range("initial.airspeed_mps", i.airspeed_mps, "m/s", 1.0, 300.0);
+        let f = &self.failure;
+        c.range("failure.at_s", f.at_s, "s", 0.0, self.duration_s.max(0.0));
+        match f.kind {
+            FailureKind::Stop => {
+                if f.thrust_fraction != 0.0 {
+                    c.invalid(
+                        "failure.thrust_fraction",
+                        f.thrust_fraction,
+                        "only meaningful with kind = \"partial\" (a stop leaves no thrust)",
+                    );
+                }
+            }
+            FailureKind::Partial => {
+                c.range("failure.thrust_fraction", f.thrust_fraction, "", 0.0, 0.99)
+            }
+        }
+        let w = &self.weather;
+        c.range(
+            "weather.wind_from_deg",
+            w.wind_from_deg,
+            "deg",
+            -360.0,
+            360.0,
+        );
+        c.range("weather.wind_speed_kts", w.wind_speed_kts, "kt", 0.0, 100.0);
+        c.range("weather.turbulence_pct", w.turbulence_pct, "%", 0.0, 100.0);
+        c.range(
+            "weather.gust_increase_kts",
+            w.gust_increase_kts,
+            "kt",
+            0.0,
+            100.0,
+        );
+        c.range(
+            "weather.wind_shear_deg",
+            w.wind_shear_deg,
+            "deg",
+            -180.0,
+            180.0,
+        );
+        if self.sites.is_empty() {
+            c.invalid("site", "(none)", "a scenario needs at least one [[site]]");
+        }
+        resolve_sites(
+            &mut c,
+            &self.sites,
+            Some(&self.origin),
+            self.terrain.height_m,
+        );
+        c.finish()
+    }
+}
+
+impl SiteSet {
+    /// Loads a sites file, or the site tables of a scenario file.
+    ///
+    /// # Errors
+    /// As [`Scenario::load`]; a pure sites file also refuses unknown
+    /// top-level keys, and local sites need an `[origin]`.
+    pub fn load(file: &Path) -> Result<Self, ParamError> {
+        let cfg = config::Config::builder()
+            .add_source(config::File::from(file).format(config::FileFormat::Toml))
+            .build()
+            .map_err(|e| from_config(file, e))?;
+        let top: config::Map<String, config::Value> = cfg
+            .clone()
+            .try_deserialize()
+            .map_err(|e| from_config(file, e))?;
+        if top.keys().any(|k| SCENARIO_KEYS.contains(&k.as_str())) {
+            let scenario = Scenario::load(file)?;
+            return Ok(SiteSet {
+                origin: Some(scenario.origin),
+                terrain: Some(scenario.terrain),
+                sites: scenario.sites(),
+                source: file.to_path_buf(),
+            });
+        }
+        let raw: SitesFileRaw = cfg.try_deserialize().map_err(|e| from_config(file, e))?;
+        let mut c = Checker::new(file);
+        if let Some(o) = &raw.origin {
+            check_origin(&mut c, o);
+        }
+        let terrain_height_m = raw.terrain.map(|t| t.height_m);
+        if let Some(h) = terrain_height_m {
+            c.range("terrain.height_m", h, "m", -1000.0, 9000.0);
+        }
+        if raw.sites.is_empty() {
+            c.invalid("site", "(none)", "a sites file needs at least one [[site]]");
+        }
+        let sites = resolve_sites(
+            &mut c,
+            &raw.sites,
+            raw.origin.as_ref(),
+            terrain_height_m.unwrap_or(0.0),
+        );
+        c.finish()?;
+        Ok(SiteSet {
+            origin: raw.origin,
+            terrain: raw.terrain,
+            sites,
+            source: file.to_path_buf(),
+        })
+    }
+}
+
+fn check_origin(c: &mut Checker<'_>, o: &Origin) {
+    c.range("origin.lat_deg", o.lat_deg, "deg", -90.0, 90.0);
+    c.range("origin.lon_deg", o.lon_deg, "deg", -180.0, 180.0);
+    c.range("origin.alt_m", o.alt_m, "m", -500.0, 9000.0);
+}
+
+/// Validates each site spec and turns it into a [`Site`]; problems go to `c`
+/// and the offending site is left out.
+fn resolve_sites(
+    c: &mut Checker<'_>,
+    specs: &[SiteSpec],
+    origin: Option<&Origin>,
+    terrain_height_m: f64,
+) -> Vec<Site> {
+    let mut names = BTreeSet::new();
+    let mut sites = Vec::with_capacity(specs.len());
+    for (i, s) in specs.iter().enumerate() {
+        let key = |field: &str| format!("site[{i}].{field}");
+        let before = c.error_count();
+        if s.name.trim().is_empty() {
+            c.invalid(&key("name"), "\"\"", "must not be empty");
+        } else if !names.insert(s.name.clone()) {
+            c.invalid(
+                &key("name"),
+                format!("{:?}", s.name),
+                "site names must be unique",
+            );
+        }
+        let local = s.north_m.is_some() || s.east_m.is_some() || s.height_m.is_some();
+        let geodetic = s.lat_deg.is_some() || s.lon_deg.is_some() || s.alt_m.is_some();
+        let threshold = match (local, geodetic) {
+            (true, true) => {
+                c.invalid(
+                    &key("lat_deg"),
+                    "given with north_m/east_m",
+                    "a site is either local (north_m, east_m, height_m) or geodetic (lat_deg, lon_deg, alt_m), not both",
+                );
+                None
+            }
+            (false, false) => {
+                c.invalid(
+                    &key("north_m"),
+                    "(absent)",
+                    "a site needs north_m and east_m, or lat_deg, lon_deg and alt_m",
+                );
+                None
+            }
+            (true, false) => match (s.north_m, s.east_m) {
+                (Some(n), Some(e)) => {
+                    c.range(&key("north_m"), n, "m", -500_000.0, 500_000.0);
+                    c.range(&key("east_m"), e, "m", -500_000.0, 500_000.0);
+                    let h = s.height_m.unwrap_or(terrain_height_m);
+                    c.range(&key("height_m"), h, "m", -1000.0, 9000.0);
+                    if origin.is_none() {
+                        c.invalid(
+                            &key("north_m"),
+                            n,
+                            "a local site needs an [origin] table in the same file",
+                        );
+                    }
+                    Some(SitePosition::Local(LocalPosition {
+                        north_m: n,
+                        east_m: e,
+                        height_m: h,
+                    }))
+                }
+                _ => {
+                    let missing = if s.north_m.is_none() {
+                        "north_m"
+                    } else {
+                        "east_m"
+                    };
+                    c.invalid(
+                        &key(missing),
+                        "(absent)",
+                        "a local site needs both north_m and east_m",
+                    );
+                    None
+                }
+            },
+            (false, true) => match (s.lat_deg, s.lon_deg, s.alt_m) {
+                (Some(lat), Some(lon), Some(alt)) => {
+                    c.range(&key("lat_deg"), lat, "deg", -90.0, 90.0);
+                    c.range(&key("lon_deg"), lon, "deg", -180.0, 180.0);
+                    c.range(&key("alt_m"), alt, "m", -500.0, 9000.0);
+                    Some(SitePosition::Geodetic(Geodetic::from_deg(lat, lon, alt)))
+                }
+                _ => {
+                    let missing = [
+                        ("lat_deg", s.lat_deg),
+                        ("lon_deg", s.lon_deg),
+                        ("alt_m", s.alt_m),
+                    ]
+                    .into_iter()
+                    .find(|(_, v)| v.is_none())
+                    .map_or("alt_m", |(k, _)| k);
+                    c.invalid(
+                        &key(missing),
+                        "(absent)",
+                        "a geodetic site needs lat_deg, lon_deg and alt_m",
+                    );
+                    None
+                }
+            },
+        };
+        c.range(
+            &key("runway_heading_deg"),
+            s.runway_heading_deg,
+            "deg",
+            0.0,
+            360.0,
+        );
+        let length_m = s.length_m.unwrap_or(DEFAULT_RUNWAY_LENGTH_M);
+        let width_m = s.width_m.unwrap_or(DEFAULT_RUNWAY_WIDTH_M);
+        c.range(&key("length_m"), length_m, "m", 20.0, 10_000.0);
+        c.range(&key("width_m"), width_m, "m", 2.0, 500.0);
+        if let (Some(threshold), true) = (threshold, c.error_count() == before) {
+            sites.push(Site {
+                name: s.name.clone(),
+                threshold,
+                runway_heading_rad: crate::units::wrap_2pi(deg_to_rad(s.runway_heading_deg)),
+                length_m,
+                width_m,
+            });
+        }
+    }
+    sites
+}

@@ -1,0 +1,72 @@
+//! Unit constants and angle helpers shared by every layer.
+//!
+//! SI inside the program; degrees and knots only where a person reads or
+//! writes (parameter files, scenario files, logs).
+
+use std::f64::consts::PI;
+
+/// Standard gravity, m/s² (the value MAVLink's milli-g fields are scaled by).
+pub const G_MPS2: f64 = 9.806_65;
+
+/// One international knot in m/s.
+pub const KTS_TO_MPS: f64 = 1852.0 / 3600.0;
+
+/// Degrees to radians.
+#[inline]
+pub fn deg_to_rad(deg: f64) -> f64 {
+    deg.to_radians()
+}
+
+/// Radians to degrees.
+#[inline]
+pub fn rad_to_deg(rad: f64) -> f64 {
+    rad.to_degrees()
+}
+
+/// Wraps an angle to (−π, π]. Non-finite input is returned unchanged so the
+/// caller's own validation sees it.
+pub fn wrap_pi(angle_rad: f64) -> f64 {
+    if !angle_rad.is_finite() {
+        return angle_rad;
+    }
+    let mut a = angle_rad.rem_euclid(2.0 * PI); // [0, 2π)
+    if a > PI {
+        a -= 2.0 * PI;
+    }
+    a
+}
+
+/// Wraps an angle to [0, 2π), the range of a compass heading.
+pub fn wrap_2pi(angle_rad: f64) -> f64 {
+    if !angle_rad.is_finite() {
+        return angle_rad;
+    }
+    let a = angle_rad.rem_euclid(2.0 * PI);
+    // rem_euclid can return exactly 2π for tiny negative inputs.
+    if a >= 2.0 * PI {
+        0.0
+    } else {
+        a
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wrap_pi_maps_into_half_open_interval() {
+        assert!((wrap_pi(3.0 * PI) - PI).abs() < 1e-12);
+        assert!((wrap_pi(-PI) - PI).abs() < 1e-12, "−π maps to +π");
+        assert!((wrap_pi(-0.5) + 0.5).abs() < 1e-12);
+        assert!((wrap_pi(7.0) - (7.0 - 2.0 * PI)).abs() < 1e-12);
+        assert!(wrap_pi(f64::NAN).is_nan());
+    }
+
+    #[test]
+    fn wrap_2pi_maps_headings() {
+        assert!((wrap_2pi(-PI / 2.0) - 1.5 * PI).abs() < 1e-12);
+        assert_eq!(wrap_2pi(-1e-18), 0.0);
+        assert!((wrap_2pi(2.0 * PI + 0.25) - 0.25).abs() < 1e-12);
+    }
+}
