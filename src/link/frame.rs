@@ -44,7 +44,8 @@ pub struct FrameStats {
     pub bytes_skipped: u64,
     /// Candidate frames whose checksum failed.
     pub bad_crc: u64,
-    /// Frames of a message the dialect does not know (checksum unverifiable).
+    /// Candidate frames with a message id the dialect does not know (their
+    /// checksum cannot be verified; noise often looks like this too).
     pub unknown_message: u64,
     /// Frames with a good checksum whose payload did not decode (bad enum value).
     pub undecodable: u64,
@@ -175,19 +176,15 @@ impl FrameDecoder {
         let payload = &b[header_len..crc_at];
         let crc_calc = mavlink::calculate_crc(&b[1..crc_at], MavMessage::extra_crc(msg_id));
         if crc_calc != crc_wire {
-            // An unknown message id has no CRC_EXTRA to check against: skip the
-            // whole frame. A known one with a bad checksum may be noise that
-            // happens to contain a start marker: drop only that byte and rescan.
-            return match MavMessage::parse(version, msg_id, payload) {
-                Err(mavlink::error::ParserError::UnknownMessage { .. }) => {
-                    self.stats.unknown_message += 1;
-                    Scan::Consumed(frame_len, None)
-                }
-                _ => {
-                    self.stats.bad_crc += 1;
-                    Scan::Resync
-                }
-            };
+            // Never skip a whole frame on a length we could not verify: the
+            // "frame" may be noise holding a start marker, and skipping its
+            // claimed length would swallow the good frames behind it. Drop
+            // only the marker and rescan.
+            match MavMessage::parse(version, msg_id, payload) {
+                Err(mavlink::error::ParserError::UnknownMessage { .. }) => self.stats.unknown_message += 1,
+                _ => self.stats.bad_crc += 1,
+            }
+            return Scan::Resync;
         }
         match MavMessage::parse(version, msg_id, payload) {
             Ok(message) => Scan::Consumed(

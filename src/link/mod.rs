@@ -6,6 +6,7 @@ pub mod frame;
 pub mod ids;
 pub mod intervals;
 pub mod peer;
+pub mod tlog;
 pub mod transport;
 
 pub use conn::{ConnectionString, ConnectionStringError};

@@ -149,13 +149,21 @@ pub(crate) fn from_config(file: &Path, err: config::ConfigError) -> ParamError {
                 },
             }
         }
-        other => ParamError::Parse {
-            file: file.to_path_buf(),
-            // The crate appends " in <file>"; we already lead with the file.
-            message: other
-                .to_string()
-                .replace(&format!(" in {}", file.display()), ""),
-        },
+        other => {
+            let mut message = other.to_string();
+            // The crate appends " in <file>" (as a relative path); we already
+            // lead with the file.
+            let name = file.file_name().map(|n| n.to_string_lossy().to_string());
+            if let (Some(i), Some(name)) = (message.rfind(" in "), name) {
+                if message.ends_with(&name) {
+                    message.truncate(i);
+                }
+            }
+            ParamError::Parse {
+                file: file.to_path_buf(),
+                message,
+            }
+        }
     }
 }
 
