@@ -15,6 +15,7 @@ use super::ids::{ComponentAddr, SystemId};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Flavour {
+    #[serde(rename = "ardupilot")]
     ArduPilot,
     Px4,
     /// Another autopilot, by its MAV_AUTOPILOT number.
