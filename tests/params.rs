@@ -76,7 +76,11 @@ fn every_file_under_params_loads_and_validates() {
     let files = toml_files(&root().join("params"));
     assert!(files.len() >= 4, "found {files:?}");
     for f in files {
-        let rel = f.strip_prefix(root().join("params")).unwrap().to_string_lossy().to_string();
+        let rel = f
+            .strip_prefix(root().join("params"))
+            .unwrap()
+            .to_string_lossy()
+            .to_string();
         let result = if rel.starts_with("aircraft/") {
             AircraftProfile::load(&f).map(|_| ())
         } else if rel.starts_with("scenarios/") {
@@ -112,11 +116,15 @@ fn the_paper_scenarios_in_shared_load_too() {
 
 #[test]
 fn a_value_out_of_range_names_key_value_unit_and_range() {
-    let text = shipped("masc.toml").replace("heartbeat_timeout_s = 3.0", "heartbeat_timeout_s = 0.2");
+    let text =
+        shipped("masc.toml").replace("heartbeat_timeout_s = 3.0", "heartbeat_timeout_s = 0.2");
     let err = load_daemon(&text).expect_err("0.2 s is too short");
     let msg = err.to_string();
     assert_eq!(err.keys(), vec!["link.heartbeat_timeout_s"]);
-    assert!(msg.contains("`link.heartbeat_timeout_s` = 0.2 s is out of range: allowed 1 to 30 s"), "{msg}");
+    assert!(
+        msg.contains("`link.heartbeat_timeout_s` = 0.2 s is out of range: allowed 1 to 30 s"),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -125,7 +133,10 @@ fn every_out_of_range_value_is_reported_at_once() {
         .replace("attitude_rate_hz = 20.0", "attitude_rate_hz = 50.0")
         .replace("bank_max_deg = 30.0", "bank_max_deg = 80.0");
     let err = load_daemon(&text).expect_err("two bad values");
-    assert_eq!(err.keys(), vec!["telemetry.attitude_rate_hz", "envelope.bank_max_deg"]);
+    assert_eq!(
+        err.keys(),
+        vec!["telemetry.attitude_rate_hz", "envelope.bank_max_deg"]
+    );
 }
 
 #[test]
@@ -138,7 +149,9 @@ fn an_unknown_key_is_refused_by_name() {
 #[test]
 fn a_wrong_type_is_refused_by_name() {
     let text = shipped("masc.toml").replace("step_s = 0.1", "step_s = \"fast\"");
-    let msg = load_daemon(&text).expect_err("string for a number").to_string();
+    let msg = load_daemon(&text)
+        .expect_err("string for a number")
+        .to_string();
     assert!(msg.contains("planner.step_s"), "{msg}");
 }
 
@@ -151,25 +164,41 @@ fn a_missing_key_is_refused_by_name() {
 
 #[test]
 fn a_bad_connection_string_is_refused_with_the_reason() {
-    let text = shipped("masc.toml").replace("connect = \"udpin:0.0.0.0:14550\"", "connect = \"udpin:0.0.0.0\"");
+    let text = shipped("masc.toml").replace(
+        "connect = \"udpin:0.0.0.0:14550\"",
+        "connect = \"udpin:0.0.0.0\"",
+    );
     let msg = load_daemon(&text).expect_err("no port").to_string();
-    assert!(msg.contains("udpin:0.0.0.0") && msg.contains("link.connect"), "{msg}");
+    assert!(
+        msg.contains("udpin:0.0.0.0") && msg.contains("link.connect"),
+        "{msg}"
+    );
 }
 
 #[test]
 fn environment_then_cli_override_the_file() {
     let (_dir, path) = temp_params("masc.toml", &shipped("masc.toml"));
     let env = vec![
-        ("MASC__LINK__CONNECT".to_string(), "tcpout:127.0.0.1:5762".to_string()),
+        (
+            "MASC__LINK__CONNECT".to_string(),
+            "tcpout:127.0.0.1:5762".to_string(),
+        ),
         ("MASC__PLANNER__STEP_S".to_string(), "0.05".to_string()),
         ("UNRELATED".to_string(), "x".to_string()),
     ];
     let p = DaemonParams::load_with_env(&path, &[], env.clone()).expect("env layer");
     assert_eq!(p.link.connect.to_string(), "tcpout:127.0.0.1:5762");
     assert_eq!(p.planner.step_s, 0.05);
-    let cli = vec![("link.connect".to_string(), "udpout:127.0.0.1:14551".to_string())];
+    let cli = vec![(
+        "link.connect".to_string(),
+        "udpout:127.0.0.1:14551".to_string(),
+    )];
     let p = DaemonParams::load_with_env(&path, &cli, env).expect("cli layer");
-    assert_eq!(p.link.connect.to_string(), "udpout:127.0.0.1:14551", "CLI wins over the environment");
+    assert_eq!(
+        p.link.connect.to_string(),
+        "udpout:127.0.0.1:14551",
+        "CLI wins over the environment"
+    );
     assert_eq!(p.planner.step_s, 0.05);
 }
 
@@ -180,7 +209,9 @@ fn a_bad_environment_value_is_refused_like_a_bad_file_value() {
     let err = DaemonParams::load_with_env(&path, &[], env).expect_err("component 0");
     assert_eq!(err.keys(), vec!["link.component_id"]);
     let env = vec![("MASC__LINK__BOGUS_KEY".to_string(), "1".to_string())];
-    let msg = DaemonParams::load_with_env(&path, &[], env).expect_err("unknown").to_string();
+    let msg = DaemonParams::load_with_env(&path, &[], env)
+        .expect_err("unknown")
+        .to_string();
     assert!(msg.contains("bogus_key"), "{msg}");
 }
 
@@ -190,14 +221,19 @@ fn a_configured_origin_needs_its_coordinates() {
     let err = load_daemon(&text).expect_err("no coordinates");
     assert_eq!(
         err.keys(),
-        vec!["telemetry.origin_lat_deg", "telemetry.origin_lon_deg", "telemetry.origin_alt_m"]
+        vec![
+            "telemetry.origin_lat_deg",
+            "telemetry.origin_lon_deg",
+            "telemetry.origin_alt_m"
+        ]
     );
 }
 
 #[test]
 fn a_missing_file_is_a_read_error_naming_it() {
-    let err = DaemonParams::load_with_env(Path::new("/nonexistent/masc.toml"), &[], std::iter::empty())
-        .expect_err("missing");
+    let err =
+        DaemonParams::load_with_env(Path::new("/nonexistent/masc.toml"), &[], std::iter::empty())
+            .expect_err("missing");
     assert!(err.to_string().contains("/nonexistent/masc.toml"), "{err}");
 }
 
@@ -205,19 +241,46 @@ fn a_missing_file_is_a_read_error_naming_it() {
 fn broken_aircraft_profiles_name_the_key() {
     let good = shipped("aircraft/cessna172.toml");
     for (from, to, key) in [
-        ("glide_ratio = 9.0", "glide_ratio = 1.0", "engine_out.glide_ratio"),
-        ("polar_sink_mps = [3.63, 3.72, 3.71]", "polar_sink_mps = [3.63, 3.72]", "engine_out.polar_sink_mps"),
-        ("polar_airspeed_mps = [33.4, 35.0, 36.0]", "polar_airspeed_mps = [33.4, 36.0, 35.0]", "engine_out.polar_airspeed_mps"),
-        ("best_glide_airspeed_mps = 35.0", "best_glide_airspeed_mps = 26.0", "engine_out.best_glide_airspeed_mps"),
-        ("roll_time_constant_s = 1.0", "roll_time_constant_s = -1.0", "dynamics.roll_time_constant_s"),
-        ("full_throttle_rpm = 2700.0", "full_throttle_rpm = 600.0", "engine.full_throttle_rpm"),
+        (
+            "glide_ratio = 9.0",
+            "glide_ratio = 1.0",
+            "engine_out.glide_ratio",
+        ),
+        (
+            "polar_sink_mps = [3.63, 3.72, 3.71]",
+            "polar_sink_mps = [3.63, 3.72]",
+            "engine_out.polar_sink_mps",
+        ),
+        (
+            "polar_airspeed_mps = [33.4, 35.0, 36.0]",
+            "polar_airspeed_mps = [33.4, 36.0, 35.0]",
+            "engine_out.polar_airspeed_mps",
+        ),
+        (
+            "best_glide_airspeed_mps = 35.0",
+            "best_glide_airspeed_mps = 26.0",
+            "engine_out.best_glide_airspeed_mps",
+        ),
+        (
+            "roll_time_constant_s = 1.0",
+            "roll_time_constant_s = -1.0",
+            "dynamics.roll_time_constant_s",
+        ),
+        (
+            "full_throttle_rpm = 2700.0",
+            "full_throttle_rpm = 600.0",
+            "engine.full_throttle_rpm",
+        ),
     ] {
         assert!(good.contains(from), "{from}");
         let (_dir, path) = temp_params("broken.toml", &good.replace(from, to));
         let err = AircraftProfile::load(&path).expect_err(key);
         assert!(err.keys().contains(&key), "{key}: {err}");
     }
-    let (_dir, path) = temp_params("broken.toml", &good.replace("[flare]\n", "[flare]\nflare_hieght_m = 3.0\n"));
+    let (_dir, path) = temp_params(
+        "broken.toml",
+        &good.replace("[flare]\n", "[flare]\nflare_hieght_m = 3.0\n"),
+    );
     let msg = AircraftProfile::load(&path).expect_err("typo").to_string();
     assert!(msg.contains("flare_hieght_m"), "{msg}");
 }
@@ -228,18 +291,33 @@ fn broken_scenarios_name_the_key() {
     for (from, to, key) in [
         ("at_s = 5.0", "at_s = -1.0", "failure.at_s"),
         ("height_m = 3000.0", "height_m = 100.0", "initial.height_m"),
-        ("turbulence_pct = 10.0", "turbulence_pct = 150.0", "weather.turbulence_pct"),
-        ("runway_heading_deg = 24.18", "runway_heading_deg = 400.0", "site[0].runway_heading_deg"),
+        (
+            "turbulence_pct = 10.0",
+            "turbulence_pct = 150.0",
+            "weather.turbulence_pct",
+        ),
+        (
+            "runway_heading_deg = 24.18",
+            "runway_heading_deg = 400.0",
+            "site[0].runway_heading_deg",
+        ),
         ("north_m = 21822.0", "lat_deg = 40.8", "site[0].lat_deg"),
         ("width_m = 30.0", "width_m = 0.5", "site[0].width_m"),
-        ("kind = \"stop\"", "kind = \"stop\"\nthrust_fraction = 0.3", "failure.thrust_fraction"),
+        (
+            "kind = \"stop\"",
+            "kind = \"stop\"\nthrust_fraction = 0.3",
+            "failure.thrust_fraction",
+        ),
     ] {
         assert!(good.contains(from), "{from}");
         let (_dir, path) = temp_params("broken.toml", &good.replacen(from, to, 1));
         let err = Scenario::load(&path).expect_err(key);
         assert!(err.keys().contains(&key), "{key}: {err}");
     }
-    let (_dir, path) = temp_params("broken.toml", &good.replace("[weather]\n", "[weather]\nwind_speed_kt = 3.0\n"));
+    let (_dir, path) = temp_params(
+        "broken.toml",
+        &good.replace("[weather]\n", "[weather]\nwind_speed_kt = 3.0\n"),
+    );
     let msg = Scenario::load(&path).expect_err("typo").to_string();
     assert!(msg.contains("wind_speed_kt"), "{msg}");
 }
@@ -253,9 +331,13 @@ fn sites_files_local_geodetic_and_from_a_scenario() {
     let geo = &sites.sites[1];
     let local = geo.threshold_local(&frame, Some(&frame));
     assert!((local.height_m - 140.0).abs() < 1e-6);
-    assert!(local.north_m > 11_000.0 && local.north_m < 12_500.0, "{local:?}");
+    assert!(
+        local.north_m > 11_000.0 && local.north_m < 12_500.0,
+        "{local:?}"
+    );
 
-    let from_scenario = SiteSet::load(&root().join("params/scenarios/paper-t3-sites.toml")).expect("scenario");
+    let from_scenario =
+        SiteSet::load(&root().join("params/scenarios/paper-t3-sites.toml")).expect("scenario");
     assert_eq!(from_scenario.sites.len(), 4);
     assert!(from_scenario.origin.is_some());
 }
@@ -274,7 +356,10 @@ fn broken_sites_files_name_the_key() {
         assert!(err.keys().contains(&key), "{key}: {err}");
     }
     // A local site without an origin cannot be placed.
-    let (_dir, path) = temp_params("sites.toml", "[[site]]\nname = \"a\"\nnorth_m = 1.0\neast_m = 1.0\nrunway_heading_deg = 10.0\n");
+    let (_dir, path) = temp_params(
+        "sites.toml",
+        "[[site]]\nname = \"a\"\nnorth_m = 1.0\neast_m = 1.0\nrunway_heading_deg = 10.0\n",
+    );
     let err = SiteSet::load(&path).expect_err("no origin");
     assert!(err.keys().contains(&"site[0].north_m"), "{err}");
     // Unknown keys inside a site table are refused.

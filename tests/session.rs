@@ -48,7 +48,10 @@ async fn heartbeat_loss_and_recovery_are_detected_at_the_configured_timeout() {
 
     // Given an autopilot beating at 1 Hz for 5 s.
     for _ in 0..5 {
-        frames_tx.send(common::from(1, 1, common::heartbeat(ARDUPILOT, 12, true))).await.unwrap();
+        frames_tx
+            .send(common::from(1, 1, common::heartbeat(ARDUPILOT, 12, true)))
+            .await
+            .unwrap();
         tokio::time::sleep(Duration::from_secs(1)).await;
     }
     let connected = next_event(&mut events, "connected").await;
@@ -60,12 +63,18 @@ async fn heartbeat_loss_and_recovery_are_detected_at_the_configured_timeout() {
     next_event(&mut events, "link_lost").await;
     let detected_after = Instant::now() - last_beat;
     assert!(detected_after > timeout, "{detected_after:?}");
-    assert!(detected_after <= timeout + Duration::from_millis(200), "{detected_after:?}");
+    assert!(
+        detected_after <= timeout + Duration::from_millis(200),
+        "{detected_after:?}"
+    );
 
     // When it comes back, then that is reported at once.
     tokio::time::sleep(Duration::from_secs(10)).await;
     let back_at = Instant::now();
-    frames_tx.send(common::from(1, 1, common::heartbeat(ARDUPILOT, 12, true))).await.unwrap();
+    frames_tx
+        .send(common::from(1, 1, common::heartbeat(ARDUPILOT, 12, true)))
+        .await
+        .unwrap();
     let regained = next_event(&mut events, "link_regained").await;
     assert!(Instant::now() - back_at < Duration::from_millis(1));
     assert!(regained.detail["silent_for_s"].as_f64().unwrap() > 10.0);
@@ -107,7 +116,10 @@ struct Lcg(u64);
 
 impl Lcg {
     fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+        self.0 = self
+            .0
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
         self.0 >> 33
     }
 }
@@ -133,7 +145,10 @@ fn a_hostile_stream_costs_counts_not_frames() {
     let mut sent_foreign = 0u64;
     let mut sent_bad_crc = 0u64;
     let mut last_good_roll = 0.0_f32;
-    stream.extend(encode_v2(hdr(1, 0), &common::heartbeat(ARDUPILOT, 12, true)));
+    stream.extend(encode_v2(
+        hdr(1, 0),
+        &common::heartbeat(ARDUPILOT, 12, true),
+    ));
     sent_valid += 1;
     for i in 0..2000u32 {
         let roll = (i as f32) * 1e-4;
@@ -192,10 +207,22 @@ fn a_hostile_stream_costs_counts_not_frames() {
     // every whole valid frame must come through.
     assert_eq!(from_autopilot, sent_valid, "{:?}", decoder.stats());
     assert_eq!(foreign, sent_foreign);
-    assert!(decoder.stats().bad_crc >= sent_bad_crc, "{:?}", decoder.stats());
+    assert!(
+        decoder.stats().bad_crc >= sent_bad_crc,
+        "{:?}",
+        decoder.stats()
+    );
     assert_eq!(session.peer().stats().foreign_frames, sent_foreign);
     let snapshot = session.snapshot(&Default::default());
-    assert!(snapshot["telemetry"]["rejected_nonfinite"].as_u64().unwrap() >= sent_nan);
+    assert!(
+        snapshot["telemetry"]["rejected_nonfinite"]
+            .as_u64()
+            .unwrap()
+            >= sent_nan
+    );
     let state = session.state().expect("discovered");
-    assert_eq!(state.attitude.unwrap().value.roll_rad, f64::from(last_good_roll));
+    assert_eq!(
+        state.attitude.unwrap().value.roll_rad,
+        f64::from(last_good_roll)
+    );
 }

@@ -40,7 +40,12 @@ fn home() -> MavMessage {
 fn mavlink_integer_units_become_si() {
     let mut d = ardupilot();
     d.apply(&home());
-    d.apply(&position(10_000, -353_632_610 + 8993, 1_491_652_300, 774_000));
+    d.apply(&position(
+        10_000,
+        -353_632_610 + 8993,
+        1_491_652_300,
+        774_000,
+    ));
     let s = d.state();
     let p = s.position.expect("position").value;
     assert!((p.geodetic.lat_deg() - (-35.363_261 + 0.000_899_3)).abs() < 1e-9);
@@ -87,7 +92,10 @@ fn mavlink_integer_units_become_si() {
         speed_z: 0.0,
     }));
     let w = d.state().wind.unwrap().value;
-    assert!((w.vel_ned_mps.y + 5.0).abs() < 1e-9, "an east wind blows west: {w:?}");
+    assert!(
+        (w.vel_ned_mps.y + 5.0).abs() < 1e-9,
+        "an east wind blows west: {w:?}"
+    );
     assert!((w.from_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-9);
 
     // SERVO_OUTPUT_RAW on the configured throttle channel (3) wins over VFR_HUD.
@@ -118,9 +126,15 @@ fn mavlink_integer_units_become_si() {
 #[test]
 fn unconfigured_rpm_is_not_a_reading_and_sources_are_recorded() {
     let mut d = ardupilot();
-    d.apply(&MavMessage::RPM(m::RPM_DATA { rpm1: -1.0, rpm2: -1.0 }));
+    d.apply(&MavMessage::RPM(m::RPM_DATA {
+        rpm1: -1.0,
+        rpm2: -1.0,
+    }));
     assert!(d.state().engine_rpm.is_none());
-    d.apply(&MavMessage::RPM(m::RPM_DATA { rpm1: 3283.0, rpm2: -1.0 }));
+    d.apply(&MavMessage::RPM(m::RPM_DATA {
+        rpm1: 3283.0,
+        rpm2: -1.0,
+    }));
     let r = d.state().engine_rpm.unwrap().value;
     assert_eq!((r.rpm, r.source), (3283.0, RpmSource::Rpm));
     assert!(d.state().rpm_sources_seen.contains(&RpmSource::Rpm));
@@ -145,7 +159,10 @@ fn nan_and_infinity_never_reach_the_state() {
             airspeed: bad,
             ..Default::default()
         }));
-        d.apply(&MavMessage::RPM(m::RPM_DATA { rpm1: bad, rpm2: 0.0 }));
+        d.apply(&MavMessage::RPM(m::RPM_DATA {
+            rpm1: bad,
+            rpm2: 0.0,
+        }));
         d.apply(&MavMessage::WIND(m::WIND_DATA {
             direction: bad,
             speed: 3.0,
@@ -160,7 +177,9 @@ fn nan_and_infinity_never_reach_the_state() {
     }
     let s = d.state();
     assert_eq!(s.attitude.unwrap().value.roll_rad, f64::from(0.1_f32));
-    assert!(s.airspeed_mps.is_none() && s.engine_rpm.is_none() && s.wind.is_none() && s.accel.is_none());
+    assert!(
+        s.airspeed_mps.is_none() && s.engine_rpm.is_none() && s.wind.is_none() && s.accel.is_none()
+    );
     // 3 kinds of bad value × 4 messages whose value is NaN (RPM ∞ is out of range).
     assert!(d.stats().rejected_nonfinite >= 12, "{:?}", d.stats());
     assert!(!serde_json::to_string(&s.to_json()).unwrap().contains("NaN"));
@@ -173,14 +192,20 @@ fn a_clock_that_jumps_back_is_a_reboot_and_clears_the_state() {
         time_boot_ms: 600_000,
         ..Default::default()
     }));
-    d.apply(&MavMessage::RPM(m::RPM_DATA { rpm1: 3000.0, rpm2: -1.0 }));
+    d.apply(&MavMessage::RPM(m::RPM_DATA {
+        rpm1: 3000.0,
+        rpm2: -1.0,
+    }));
     d.apply(&MavMessage::ATTITUDE(m::ATTITUDE_DATA {
         time_boot_ms: 5_000,
         ..Default::default()
     }));
     assert_eq!(d.stats().reboots, 1);
     assert_eq!(d.state().t_s, Some(5.0));
-    assert!(d.state().engine_rpm.is_none(), "nothing from before the reboot survives");
+    assert!(
+        d.state().engine_rpm.is_none(),
+        "nothing from before the reboot survives"
+    );
 }
 
 #[test]
@@ -204,11 +229,16 @@ fn a_lower_priority_imu_is_used_only_when_the_preferred_one_is_stale() {
     d.apply(&imu2(1_020, -900));
     assert_eq!(d.state().accel.unwrap().value.source, ImuSource::RawImu);
     d.apply(&imu2(3_000, -900));
-    assert_eq!(d.state().accel.unwrap().value.source, ImuSource::ScaledImu2, "RAW_IMU went stale");
+    assert_eq!(
+        d.state().accel.unwrap().value.source,
+        ImuSource::ScaledImu2,
+        "RAW_IMU went stale"
+    );
 }
 
 fn replay(path: &str) -> (Vec<masc::link::tlog::TlogRecord>, masc::link::FrameStats) {
-    let bytes = std::fs::read(common::root().join("tests/data/recordings").join(path)).expect("recording");
+    let bytes =
+        std::fs::read(common::root().join("tests/data/recordings").join(path)).expect("recording");
     let mut reader = TlogReader::new(&bytes);
     let records: Vec<_> = reader.by_ref().collect();
     (records, reader.stats())
@@ -278,7 +308,9 @@ fn px4_recording_decodes_with_highres_imu_and_no_rpm() {
     let px4 = records
         .iter()
         .find_map(|r| match &r.frame.message {
-            MavMessage::HEARTBEAT(hb) if hb.autopilot == m::MavAutopilot::MAV_AUTOPILOT_PX4 => Some(r.frame.source),
+            MavMessage::HEARTBEAT(hb) if hb.autopilot == m::MavAutopilot::MAV_AUTOPILOT_PX4 => {
+                Some(r.frame.source)
+            }
             _ => None,
         })
         .expect("a PX4 heartbeat");
@@ -292,8 +324,17 @@ fn px4_recording_decodes_with_highres_imu_and_no_rpm() {
         }
     }
     let s = d.state();
-    assert!(s.engine_rpm.is_none() && s.rpm_sources_seen.is_empty(), "SIH has no RPM");
-    assert!(min_xacc < -8.0, "HIGHRES_IMU xacc reaches −9.6 m/s²: {min_xacc}");
+    assert!(
+        s.engine_rpm.is_none() && s.rpm_sources_seen.is_empty(),
+        "SIH has no RPM"
+    );
+    assert!(
+        min_xacc < -8.0,
+        "HIGHRES_IMU xacc reaches −9.6 m/s²: {min_xacc}"
+    );
     assert_eq!(s.mode.as_ref().unwrap().value.name, "AUTO.LOITER");
-    assert!(s.home.is_some() && s.position.unwrap().value.ned_m.is_some(), "PX4 sent HOME_POSITION");
+    assert!(
+        s.home.is_some() && s.position.unwrap().value.ned_m.is_some(),
+        "PX4 sent HOME_POSITION"
+    );
 }

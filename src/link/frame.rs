@@ -181,7 +181,9 @@ impl FrameDecoder {
             // claimed length would swallow the good frames behind it. Drop
             // only the marker and rescan.
             match MavMessage::parse(version, msg_id, payload) {
-                Err(mavlink::error::ParserError::UnknownMessage { .. }) => self.stats.unknown_message += 1,
+                Err(mavlink::error::ParserError::UnknownMessage { .. }) => {
+                    self.stats.unknown_message += 1
+                }
                 _ => self.stats.bad_crc += 1,
             }
             return Scan::Resync;

@@ -34,7 +34,8 @@ pub struct LinkStats {
     pub disconnects: u64,
     /// Frames dropped because the daemon fell behind.
     pub dropped_inbound: u64,
-    /// Frames not sent: no peer yet (udpin before the first datagram) or not connected.
+    /// Frames not sent: no peer yet (udpin before the first datagram), not
+    /// connected, or a send error.
     pub unsent_outbound: u64,
     pub connected: bool,
     pub last_error: Option<String>,
@@ -101,9 +102,9 @@ fn with(stats: &Mutex<LinkStats>, f: impl FnOnce(&mut LinkStats)) {
 enum Io {
     Udp {
         socket: UdpSocket,
-        /// Where replies go: fixed for udpout, the last sender for udpin.
+        /// udpout: the one destination. udpin: none; replies go to every
+        /// recent sender.
         peer: Option<SocketAddr>,
-        learn_peer: bool,
     },
     Tcp(TcpStream),
     Serial(tokio_serial::SerialStream),
@@ -121,11 +122,7 @@ async fn open(conn: &ConnectionString) -> std::io::Result<Io> {
     match conn {
         ConnectionString::UdpIn { .. } => {
             let socket = UdpSocket::bind(conn.socket_address().unwrap_or_default()).await?;
-            Ok(Io::Udp {
-                socket,
-                peer: None,
-                learn_peer: true,
-            })
+            Ok(Io::Udp { socket, peer: None })
         }
         ConnectionString::UdpOut { .. } => {
             let target = tokio::net::lookup_host(conn.socket_address().unwrap_or_default())
@@ -143,7 +140,6 @@ async fn open(conn: &ConnectionString) -> std::io::Result<Io> {
             Ok(Io::Udp {
                 socket,
                 peer: Some(target),
-                learn_peer: false,
             })
         }
         ConnectionString::TcpOut { .. } => {
@@ -185,21 +181,8 @@ async fn run(
                 });
                 tracing::info!(link = %conn, "link open");
                 let stop = match io {
-                    Io::Udp {
-                        socket,
-                        peer,
-                        learn_peer,
-                    } => {
-                        pump_udp(
-                            socket,
-                            peer,
-                            learn_peer,
-                            &mut decoder,
-                            &frames_tx,
-                            &mut out_rx,
-                            &stats,
-                        )
-                        .await
+                    Io::Udp { socket, peer } => {
+                        pump_udp(socket, peer, &mut decoder, &frames_tx, &mut out_rx, &stats).await
                     }
                     Io::Tcp(stream) => {
                         pump_stream(stream, &mut decoder, &frames_tx, &mut out_rx, &stats).await
@@ -265,22 +248,42 @@ fn deliver(
     open
 }
 
+/// A udpin link answers every address heard from within this window, as
+/// MAVProxy and mavlink-router do: the autopilot and a ground station may
+/// share the port, and each needs our heartbeat.
+const UDP_PEER_WINDOW: Duration = Duration::from_secs(5);
+/// At most this many udpin peers are remembered (a flood of spoofed source
+/// addresses cannot grow the list).
+const UDP_MAX_PEERS: usize = 8;
+
 async fn pump_udp(
     socket: UdpSocket,
-    mut peer: Option<SocketAddr>,
-    learn_peer: bool,
+    fixed_peer: Option<SocketAddr>,
     decoder: &mut FrameDecoder,
     frames_tx: &mpsc::Sender<Frame>,
     out_rx: &mut mpsc::Receiver<Vec<u8>>,
     stats: &Mutex<LinkStats>,
 ) -> Stop {
     let mut buf = vec![0u8; 65_536];
+    let mut heard: Vec<(SocketAddr, tokio::time::Instant)> = Vec::new();
     loop {
         tokio::select! {
             r = socket.recv_from(&mut buf) => match r {
                 Ok((n, from)) => {
-                    if learn_peer {
-                        peer = Some(from);
+                    if fixed_peer.is_none() {
+                        let now = tokio::time::Instant::now();
+                        match heard.iter_mut().find(|(a, _)| *a == from) {
+                            Some(entry) => entry.1 = now,
+                            None => {
+                                if heard.len() >= UDP_MAX_PEERS {
+                                    // Forget the longest-silent one.
+                                    if let Some(i) = heard.iter().enumerate().min_by_key(|(_, (_, t))| *t).map(|(i, _)| i) {
+                                        heard.swap_remove(i);
+                                    }
+                                }
+                                heard.push((from, now));
+                            }
+                        }
                     }
                     with(stats, |s| s.bytes_in += n as u64);
                     decoder.push(&buf[..n]);
@@ -295,18 +298,24 @@ async fn pump_udp(
                 Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => {}
                 Err(e) => return Stop::Dropped(e.to_string()),
             },
-            msg = out_rx.recv() => match msg {
-                None => return Stop::Shutdown,
-                Some(bytes) => match peer {
-                    Some(to) => match socket.send_to(&bytes, to).await {
+            msg = out_rx.recv() => {
+                let Some(bytes) = msg else { return Stop::Shutdown };
+                let now = tokio::time::Instant::now();
+                heard.retain(|(_, t)| now.saturating_duration_since(*t) <= UDP_PEER_WINDOW);
+                let targets: Vec<SocketAddr> = match fixed_peer {
+                    Some(p) => vec![p],
+                    None => heard.iter().map(|(a, _)| *a).collect(),
+                };
+                if targets.is_empty() {
+                    with(stats, |s| s.unsent_outbound += 1);
+                }
+                for to in targets {
+                    match socket.send_to(&bytes, to).await {
                         Ok(n) => with(stats, |s| { s.bytes_out += n as u64; s.frames_out += 1; }),
-                        Err(e) => {
-                            with(stats, |s| { s.unsent_outbound += 1; s.last_error = Some(e.to_string()); });
-                        }
-                    },
-                    None => with(stats, |s| s.unsent_outbound += 1),
-                },
-            },
+                        Err(e) => with(stats, |s| { s.unsent_outbound += 1; s.last_error = Some(e.to_string()); }),
+                    }
+                }
+            }
         }
     }
 }

@@ -5,7 +5,9 @@ use std::path::PathBuf;
 
 use masc::link::{ComponentAddr, ComponentId, Frame, MavMessage, SystemId};
 use masc::params::DaemonParams;
-use mavlink::dialects::ardupilotmega::{MavAutopilot, MavModeFlag, MavState, MavType, HEARTBEAT_DATA};
+use mavlink::dialects::ardupilotmega::{
+    MavAutopilot, MavModeFlag, MavState, MavType, HEARTBEAT_DATA,
+};
 use mavlink::MavlinkVersion;
 
 pub fn root() -> PathBuf {
@@ -13,7 +15,8 @@ pub fn root() -> PathBuf {
 }
 
 pub fn params() -> DaemonParams {
-    DaemonParams::load_with_env(&root().join("params/masc.toml"), &[], std::iter::empty()).expect("shipped params")
+    DaemonParams::load_with_env(&root().join("params/masc.toml"), &[], std::iter::empty())
+        .expect("shipped params")
 }
 
 pub fn from(system: u8, component: u8, message: MavMessage) -> Frame {
