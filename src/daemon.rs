@@ -427,7 +427,7 @@ pub async fn run(
                 reports += 1;
                 session.log_state();
                 let stats = link.stats();
-                if reports % HEALTH_LOG_EVERY_REPORTS == 0 {
+                if reports.is_multiple_of(HEALTH_LOG_EVERY_REPORTS) {
                     session.log_health(&stats);
                 }
                 write_snapshot(&outputs, &session, &stats);

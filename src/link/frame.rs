@@ -70,6 +70,9 @@ pub struct FrameDecoder {
     stats: FrameStats,
 }
 
+// A short-lived return value that lives on the stack; boxing the frame
+// would cost an allocation per frame for nothing.
+#[allow(clippy::large_enum_variant)]
 enum Scan {
     /// Need more bytes.
     Incomplete,

@@ -4,6 +4,8 @@
 //! Every value is checked before it is stored: a non-finite or impossible
 //! field rejects the sample (counted), so NaN never reaches the state.
 
+use std::f64::consts::{FRAC_PI_2, PI, TAU};
+
 use mavlink::dialects::ardupilotmega::{MavLandedState, MavModeFlag};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use serde::Serialize;
@@ -253,7 +255,13 @@ impl TelemetryDecoder {
                 ]
                 .map(f64::from);
                 finite(&v)?;
-                within(v[0].abs() <= 3.1416 && v[1].abs() <= 1.5709 && v[2].abs() <= 6.2832)?;
+                // f32 rounding puts ±π a hair outside the f64 interval: allow 1 mrad.
+                const EPS_RAD: f64 = 1e-3;
+                within(
+                    v[0].abs() <= PI + EPS_RAD
+                        && v[1].abs() <= FRAC_PI_2 + EPS_RAD
+                        && v[2].abs() <= TAU + EPS_RAD,
+                )?;
                 within(v[3..].iter().all(|r| r.abs() < 50.0))?;
                 let q = UnitQuaternion::from_euler_angles(v[0], v[1], v[2]);
                 let att = Attitude {
