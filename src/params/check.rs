@@ -168,6 +168,22 @@ pub(crate) fn from_config(file: &Path, err: config::ConfigError) -> ParamError {
 }
 
 impl Checker<'_> {
+    /// `value` must name an aircraft profile file: letters, digits, `-`, `_`
+    /// (no path separators, so it cannot reach outside `aircraft/`).
+    pub fn profile_name(&mut self, key: &str, value: &str) {
+        let ok = !value.is_empty()
+            && value
+                .chars()
+                .all(|ch| ch.is_ascii_alphanumeric() || ch == '-' || ch == '_');
+        if !ok {
+            self.invalid(
+                key,
+                format!("{value:?}"),
+                "must be a profile name (letters, digits, - and _) under aircraft/",
+            );
+        }
+    }
+
     /// How many failures have been collected so far.
     pub fn error_count(&self) -> usize {
         self.errors.len()

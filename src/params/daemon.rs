@@ -473,18 +473,7 @@ impl DaemonParams {
         );
 
         let p = &self.planner;
-        if p.aircraft.is_empty()
-            || !p
-                .aircraft
-                .chars()
-                .all(|ch| ch.is_ascii_alphanumeric() || ch == '-' || ch == '_')
-        {
-            c.invalid(
-                "planner.aircraft",
-                format!("{:?}", p.aircraft),
-                "must be a profile name (letters, digits, - and _) under aircraft/",
-            );
-        }
+        c.profile_name("planner.aircraft", &p.aircraft);
         c.range("planner.step_s", p.step_s, "s", 0.01, 1.0);
         c.range(
             "planner.replan_period_s",

@@ -249,18 +249,7 @@ impl Scenario {
         if self.name.trim().is_empty() {
             c.invalid("name", "\"\"", "must not be empty");
         }
-        if self.aircraft.is_empty()
-            || !self
-                .aircraft
-                .chars()
-                .all(|ch| ch.is_ascii_alphanumeric() || ch == '-' || ch == '_')
-        {
-            c.invalid(
-                "aircraft",
-                format!("{:?}", self.aircraft),
-                "must be a profile name under params/aircraft/",
-            );
-        }
+        c.profile_name("aircraft", &self.aircraft);
         c.range("duration_s", self.duration_s, "s", 1.0, 86_400.0);
         check_origin(&mut c, &self.origin);
         c.range(

@@ -264,20 +264,11 @@ impl TelemetryDecoder {
                 )?;
                 within(v[3..].iter().all(|r| r.abs() < 50.0))?;
                 let q = UnitQuaternion::from_euler_angles(v[0], v[1], v[2]);
-                let att = Attitude {
-                    roll_rad: v[0],
-                    pitch_rad: v[1],
-                    yaw_rad: wrap_pi(v[2]),
-                    rates_body_frd_radps: Vector3::new(v[3], v[4], v[5]),
-                    q_body_to_ned: q,
-                };
-                let t = f64::from(a.time_boot_ms) * 1e-3;
-                self.clock(t);
-                Ok(Self::store(
-                    &mut self.state.attitude,
-                    att,
-                    t,
-                    &mut self.stats,
+                Ok(self.attitude(
+                    a.time_boot_ms,
+                    (v[0], v[1], v[2]),
+                    q,
+                    Vector3::new(v[3], v[4], v[5]),
                 ))
             }
             M::ATTITUDE_QUATERNION(a) => {
@@ -296,21 +287,11 @@ impl TelemetryDecoder {
                 within((0.9..=1.1).contains(&q.norm()))?;
                 within(v[4..].iter().all(|r| r.abs() < 50.0))?;
                 let q = UnitQuaternion::from_quaternion(q);
-                let (roll, pitch, yaw) = q.euler_angles();
-                let att = Attitude {
-                    roll_rad: roll,
-                    pitch_rad: pitch,
-                    yaw_rad: wrap_pi(yaw),
-                    rates_body_frd_radps: Vector3::new(v[4], v[5], v[6]),
-                    q_body_to_ned: q,
-                };
-                let t = f64::from(a.time_boot_ms) * 1e-3;
-                self.clock(t);
-                Ok(Self::store(
-                    &mut self.state.attitude,
-                    att,
-                    t,
-                    &mut self.stats,
+                Ok(self.attitude(
+                    a.time_boot_ms,
+                    q.euler_angles(),
+                    q,
+                    Vector3::new(v[4], v[5], v[6]),
                 ))
             }
             M::VFR_HUD(h) => {
@@ -525,6 +506,27 @@ impl TelemetryDecoder {
             p.value.ned_m = Some(f.ned_from_geodetic(&p.value.geodetic));
             p.value.height_m = Some(f.local_from_geodetic(&p.value.geodetic).height_m);
         }
+    }
+
+    /// Stores an attitude from either ATTITUDE or ATTITUDE_QUATERNION; the
+    /// Euler angles are the sender's own where it sent them.
+    fn attitude(
+        &mut self,
+        time_boot_ms: u32,
+        (roll_rad, pitch_rad, yaw_rad): (f64, f64, f64),
+        q: UnitQuaternion<f64>,
+        rates_body_frd_radps: Vector3<f64>,
+    ) -> bool {
+        let att = Attitude {
+            roll_rad,
+            pitch_rad,
+            yaw_rad: wrap_pi(yaw_rad),
+            rates_body_frd_radps,
+            q_body_to_ned: q,
+        };
+        let t = f64::from(time_boot_ms) * 1e-3;
+        self.clock(t);
+        Self::store(&mut self.state.attitude, att, t, &mut self.stats)
     }
 
     fn rpm(&mut self, rpm: f64, source: RpmSource) -> Result<bool, Reject> {
