@@ -109,3 +109,60 @@ async fn tcpout_keeps_trying_while_nobody_listens() {
     s.write_all(&heartbeat_bytes()).await.unwrap();
     within("frame", link.frames.recv()).await.unwrap();
 }
+
+/// A pseudo-terminal pair: the link opens the slave as its serial device,
+/// the test plays the autopilot on the master.
+#[cfg(target_os = "linux")]
+fn openpty() -> (std::fs::File, String) {
+    use std::os::fd::FromRawFd;
+    let (mut master, mut slave) = (0, 0);
+    let mut name = [0 as libc::c_char; 128];
+    // SAFETY: openpty writes two fds and a NUL-terminated name into buffers we own.
+    let rc = unsafe {
+        libc::openpty(
+            &mut master,
+            &mut slave,
+            name.as_mut_ptr(),
+            std::ptr::null(),
+            std::ptr::null(),
+        )
+    };
+    assert_eq!(rc, 0, "openpty");
+    // SAFETY: `name` was NUL-terminated by openpty; the fds are ours to own.
+    let path = unsafe { std::ffi::CStr::from_ptr(name.as_ptr()) }
+        .to_string_lossy()
+        .to_string();
+    unsafe { libc::close(slave) };
+    (unsafe { std::fs::File::from_raw_fd(master) }, path)
+}
+
+#[cfg(target_os = "linux")]
+#[tokio::test]
+async fn serial_link_reads_and_writes_frames() {
+    use std::io::{Read, Write};
+    let (mut master, path) = openpty();
+    let conn: ConnectionString = format!("serial:{path}:57600").parse().unwrap();
+    let mut link = Link::spawn(conn, fast_backoff());
+    // Wait for the link to open the device before writing to it.
+    within("serial open", async {
+        while link.stats().connects == 0 {
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+    })
+    .await;
+    master.write_all(&heartbeat_bytes()).unwrap();
+    let frame = within("frame over serial", link.frames.recv())
+        .await
+        .unwrap();
+    assert!(matches!(frame.message, MavMessage::HEARTBEAT(_)));
+    link.send(heartbeat_bytes());
+    let got = tokio::task::spawn_blocking(move || {
+        let mut buf = [0u8; 64];
+        let n = master.read(&mut buf).unwrap();
+        buf[..n].to_vec()
+    });
+    let bytes = within("bytes at the master", got).await.unwrap();
+    let mut d = FrameDecoder::new();
+    d.push(&bytes);
+    assert!(d.next_frame().is_some(), "{bytes:?}");
+}
