@@ -1,12 +1,20 @@
 //! MASC: multi-level adaptation for engine-out landing of fixed-wing aircraft.
 //!
-//! Data flows one way: [`link`] → [`telemetry`] → monitor → planner →
-//! guidance → control → [`link`]. The pure cores have no I/O and no clock of
-//! their own; [`daemon`] and the binaries are the thin edges.
+//! Data flows one way: [`link`] → [`telemetry`] → monitor → [`planner`] →
+//! [`guidance`] → [`control`] → [`link`]. The pure cores ([`model`],
+//! [`guidance`], [`control`], [`planner`]) have no I/O and no clock of their
+//! own; [`daemon`], [`sim`] and the binaries are the thin edges.
 
+pub mod control;
 pub mod daemon;
 pub mod geo;
+pub mod guidance;
 pub mod link;
+pub mod model;
 pub mod params;
+pub mod planner;
+pub mod plot;
+pub mod report;
+pub mod sim;
 pub mod telemetry;
 pub mod units;

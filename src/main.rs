@@ -92,8 +92,14 @@ enum CliError {
     Daemon(#[from] daemon::DaemonError),
     #[error("cannot start the runtime: {0}")]
     Runtime(#[source] std::io::Error),
-    #[error("`masc {0}` needs the planner and the built-in model, which are not built yet (issue 3); nothing was flown")]
-    NotYet(&'static str),
+    #[error("cannot write {}: {source}", path.display())]
+    Write {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("cannot draw the plot: {0}")]
+    Plot(String),
 }
 
 fn parse_overrides(raw: &[String]) -> Result<Vec<(String, String)>, CliError> {
@@ -210,19 +216,145 @@ fn real_main(command: Command) -> Result<(), CliError> {
             Ok(())
         }
         Command::Plan {
-            params, scenario, ..
+            params,
+            scenario,
+            json,
         } => {
-            DaemonParams::load(&params, &[])?;
-            Scenario::load(&scenario)?;
-            Err(CliError::NotYet("plan"))
+            let (setup, scenario, _profile) = load_scenario_setup(&params, &scenario)?;
+            let (start, plan) = masc::sim::plan_scenario(&setup, &scenario);
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&plan_json(&plan)).unwrap_or_default()
+                );
+            } else {
+                print_plan(&scenario, &start, &plan);
+            }
+            Ok(())
         }
         Command::Sim {
-            params, scenario, ..
+            params,
+            scenario,
+            json,
+            svg,
+            report,
         } => {
-            DaemonParams::load(&params, &[])?;
-            Scenario::load(&scenario)?;
-            Err(CliError::NotYet("sim"))
+            let (setup, scenario, profile) = load_scenario_setup(&params, &scenario)?;
+            let run = masc::sim::simulate(&setup, &scenario, &profile);
+            let body = serde_json::to_string_pretty(&run.report).unwrap_or_default();
+            if let Some(path) = &report {
+                std::fs::write(path, &body).map_err(|source| CliError::Write {
+                    path: path.clone(),
+                    source,
+                })?;
+            }
+            if let Some(path) = &svg {
+                masc::plot::draw(path, &scenario, &run).map_err(CliError::Plot)?;
+            }
+            if json {
+                println!("{body}");
+            } else {
+                print_plan(&scenario, &run.start, &run.plan);
+                print_report(&run.report);
+            }
+            Ok(())
         }
+    }
+}
+
+/// Parameters, the scenario and its aircraft profile, assembled for flying.
+fn load_scenario_setup(
+    params: &Path,
+    scenario: &Path,
+) -> Result<(masc::planner::Setup, Scenario, AircraftProfile), CliError> {
+    let p = DaemonParams::load(params, &[])?;
+    let scenario = Scenario::load(scenario)?;
+    // The scenario names its aircraft; the profile lives beside the parameters.
+    let profile_path = p
+        .base_dir()
+        .join("aircraft")
+        .join(format!("{}.toml", scenario.aircraft));
+    let profile = AircraftProfile::load(&profile_path)?;
+    let setup = masc::planner::Setup::engine_out(&p, &profile, scenario.origin.alt_m);
+    Ok((setup, scenario, profile))
+}
+
+fn plan_json(plan: &masc::planner::Plan) -> serde_json::Value {
+    let sites: Vec<_> = plan
+        .evaluations
+        .iter()
+        .map(|e| {
+            serde_json::json!({
+                "site": e.site,
+                "feasible": e.feasible,
+                "landing_time_s": e.landing_time_s,
+                "arrival_margin_m": e.arrival_margin_m,
+                "reason": e.reason,
+                "wind_success_frac": e.wind_success_frac,
+                "touchdown": e.touchdown,
+                "compute_time_s": e.compute_time_s,
+            })
+        })
+        .collect();
+    serde_json::json!({
+        "sites": sites,
+        "chosen": plan.chosen().map(|e| e.site.clone()),
+        "compute_time_s": plan.compute_time_s,
+    })
+}
+
+fn print_plan(scenario: &Scenario, start: &masc::model::GliderState, plan: &masc::planner::Plan) {
+    println!(
+        "{}: engine out at t = {:.1} s, {:.0} m above the origin, heading {:.0}°",
+        scenario.name,
+        start.t_s,
+        start.height_m,
+        start.heading_rad.to_degrees().rem_euclid(360.0)
+    );
+    println!(
+        "{:<16} {:>8} {:>10} {:>10} {:>9} {:>9}  reason",
+        "site", "feasible", "landing_s", "margin_m", "winds_ok", "cpu_ms"
+    );
+    for e in &plan.evaluations {
+        let num = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.0}"));
+        println!(
+            "{:<16} {:>8} {:>10} {:>10} {:>9} {:>9.2}  {}",
+            e.site,
+            if e.feasible { "yes" } else { "no" },
+            num(e.landing_time_s),
+            num(e.arrival_margin_m),
+            e.wind_success_frac
+                .map_or("-".to_string(), |f| format!("{:.0}%", 100.0 * f)),
+            e.compute_time_s * 1e3,
+            e.reason.as_deref().unwrap_or(""),
+        );
+    }
+    match plan.chosen() {
+        Some(c) => println!(
+            "chosen: {} (landing in {:.0} s)",
+            c.site,
+            c.landing_time_s.unwrap_or(f64::NAN)
+        ),
+        None => println!("chosen: none feasible"),
+    }
+}
+
+fn print_report(r: &masc::report::RunReport) {
+    match &r.touchdown {
+        Some(t) => println!(
+            "outcome: {:?} on {} at t = {:.1} s: {:.0} m along, {:+.1} m across, heading error {:+.1}°, sink {:.2} m/s, airspeed {:.1} m/s; min airspeed {:.1} m/s, max bank {:.1}°",
+            r.outcome,
+            r.site.as_deref().unwrap_or("no runway"),
+            t.t_s,
+            t.along_m,
+            t.cross_m,
+            t.heading_err_deg,
+            t.sink_mps,
+            t.airspeed_mps,
+            r.min_airspeed_mps,
+            r.max_bank_deg
+        ),
+        None => println!("outcome: {:?}", r.outcome),
     }
 }
 

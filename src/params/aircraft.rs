@@ -51,6 +51,8 @@ pub struct GlideModel {
     #[serde(default)]
     pub polar_sink_mps: Vec<f64>,
     pub stall_speed_mps: f64,
+    /// Pitch attitude at best glide, wings level: the pitch loop's feed-forward.
+    pub best_glide_pitch_deg: f64,
     /// Lowest airspeed the autopilot can still hold; defaults to the stall speed.
     pub min_controllable_airspeed_mps: Option<f64>,
 }

@@ -108,6 +108,8 @@ pub struct GuidanceParams {
     pub lookahead_m: f64,
     pub loiter_lead_angle_deg: f64,
     pub phase_hysteresis_m: f64,
+    pub final_length_turn_radii: f64,
+    pub touchdown_frac: f64,
 }
 
 #[derive(Debug, Clone, Deserialize)]

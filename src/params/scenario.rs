@@ -126,6 +126,9 @@ pub struct SiteSpec {
     pub runway_heading_deg: f64,
     pub length_m: Option<f64>,
     pub width_m: Option<f64>,
+    /// Ranking penalty for this site (its risk), in seconds added to its
+    /// landing time; optional, default 0.
+    pub cost_s: Option<f64>,
 }
 
 /// Where a site's runway threshold is, in the form it was given.
@@ -146,6 +149,7 @@ pub struct Site {
     pub runway_heading_rad: f64,
     pub length_m: f64,
     pub width_m: f64,
+    pub cost_s: f64,
 }
 
 impl Site {
@@ -496,6 +500,8 @@ fn resolve_sites(
         let width_m = s.width_m.unwrap_or(DEFAULT_RUNWAY_WIDTH_M);
         c.range(&key("length_m"), length_m, "m", 20.0, 10_000.0);
         c.range(&key("width_m"), width_m, "m", 2.0, 500.0);
+        let cost_s = s.cost_s.unwrap_or(0.0);
+        c.range(&key("cost_s"), cost_s, "s", 0.0, 10_000.0);
         if let (Some(threshold), true) = (threshold, c.error_count() == before) {
             sites.push(Site {
                 name: s.name.clone(),
@@ -503,6 +509,7 @@ fn resolve_sites(
                 runway_heading_rad: crate::units::wrap_2pi(deg_to_rad(s.runway_heading_deg)),
                 length_m,
                 width_m,
+                cost_s,
             });
         }
     }

@@ -1,0 +1,202 @@
+//! Path following: the saturated PI of the paper's eq. 6,
+//! r_d = (1 − α) W⁻¹ sat( W F_z (z_md − z_d) / (1 − α) ),  W = diag(1/r_max),
+//! one channel per tracked variable: course → roll target, airspeed → pitch
+//! target. The PI part can never exceed (1 − α)·r_max; the remaining α·r_max
+//! is left to the feed-forward, and the sum is clamped to the envelope, so no
+//! output ever leaves it. The integrator stops while its output is saturated
+//! in the direction of the error (no wind-up).
+
+use serde::Serialize;
+
+use crate::guidance::{GuidanceOutput, Phase};
+use crate::units::wrap_pi;
+
+/// Largest bank in the flare, rad: enough to hold the centreline, small
+/// enough that a wing tip stays clear and the touchdown limit is met.
+pub const FLARE_BANK_MAX_RAD: f64 = 5.0 * std::f64::consts::PI / 180.0;
+
+/// One saturated PI channel.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SaturatedPi {
+    pub kp: f64,
+    pub ki: f64,
+    /// r_max: the envelope bound of this channel's output (> 0).
+    pub limit: f64,
+    /// α ∈ [0, 1): the share of the bound kept free of the PI.
+    pub alpha: f64,
+    integral: f64,
+}
+
+impl SaturatedPi {
+    pub fn new(kp: f64, ki: f64, limit: f64, alpha: f64) -> Self {
+        Self {
+            kp,
+            ki,
+            limit: limit.abs().max(1e-9),
+            alpha: alpha.clamp(0.0, 0.95),
+            integral: 0.0,
+        }
+    }
+
+    pub fn reset(&mut self) {
+        self.integral = 0.0;
+    }
+
+    pub fn integral(&self) -> f64 {
+        self.integral
+    }
+
+    /// The bound of the PI's own output, (1 − α)·r_max.
+    pub fn pi_bound(&self) -> f64 {
+        (1.0 - self.alpha) * self.limit
+    }
+
+    /// One step with error `err` over `dt_s`. Non-finite input gives 0 and
+    /// leaves the integrator as it was.
+    pub fn update(&mut self, err: f64, dt_s: f64) -> f64 {
+        if !err.is_finite() || !dt_s.is_finite() || dt_s < 0.0 {
+            return 0.0;
+        }
+        let bound = self.pi_bound();
+        let unsat = self.kp * err + self.ki * self.integral;
+        let saturated_same_way = unsat.abs() >= bound && unsat.signum() == err.signum();
+        if !saturated_same_way {
+            self.integral += err * dt_s;
+            // Keep the integral's own contribution inside the bound too.
+            if self.ki > 0.0 {
+                let i_max = bound / self.ki;
+                self.integral = self.integral.clamp(-i_max, i_max);
+            }
+        }
+        // (1 − α) W⁻¹ sat(W u / (1 − α)) = clamp(u, ±(1 − α) r_max).
+        (self.kp * err + self.ki * self.integral).clamp(-bound, bound)
+    }
+}
+
+/// Gains and envelope of the path follower.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControlConfig {
+    pub course_kp: f64,
+    pub course_ki: f64,
+    pub speed_kp: f64,
+    pub speed_ki: f64,
+    pub alpha: f64,
+    pub bank_max_rad: f64,
+    pub pitch_min_rad: f64,
+    pub pitch_max_rad: f64,
+    /// Pitch attitude at best glide, wings level (the feed-forward).
+    pub glide_pitch_rad: f64,
+    pub flare_pitch_rad: f64,
+}
+
+/// Roll and pitch targets for the autopilot, and the airspeed the pitch loop
+/// is holding (what the planning model follows).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct AttitudeTarget {
+    pub roll_sp_rad: f64,
+    pub pitch_sp_rad: f64,
+    pub airspeed_sp_mps: f64,
+}
+
+#[derive(Debug, Clone)]
+pub struct PathFollower {
+    cfg: ControlConfig,
+    course: SaturatedPi,
+    speed: SaturatedPi,
+}
+
+impl PathFollower {
+    pub fn new(cfg: ControlConfig) -> Self {
+        let pitch_span = cfg.pitch_max_rad.min(-cfg.pitch_min_rad).abs().max(1e-3);
+        Self {
+            course: SaturatedPi::new(cfg.course_kp, cfg.course_ki, cfg.bank_max_rad, cfg.alpha),
+            speed: SaturatedPi::new(cfg.speed_kp, cfg.speed_ki, pitch_span, cfg.alpha),
+            cfg,
+        }
+    }
+
+    /// One control step: `course_rad` over ground and `airspeed_mps` measured.
+    pub fn update(
+        &mut self,
+        g: &GuidanceOutput,
+        course_rad: f64,
+        airspeed_mps: f64,
+        dt_s: f64,
+    ) -> AttitudeTarget {
+        let c = &self.cfg;
+        let course_err = wrap_pi(g.course_sp_rad - course_rad);
+        if g.phase == Phase::Flare {
+            // Nose up to arrest the sink, nearly wings level: a few degrees of
+            // bank still hold the centreline against gusts.
+            let bank = (self.course.update(course_err, dt_s))
+                .clamp(-FLARE_BANK_MAX_RAD, FLARE_BANK_MAX_RAD);
+            self.speed.reset();
+            return AttitudeTarget {
+                roll_sp_rad: if bank.is_finite() { bank } else { 0.0 },
+                pitch_sp_rad: c.flare_pitch_rad.clamp(c.pitch_min_rad, c.pitch_max_rad),
+                airspeed_sp_mps: g.airspeed_sp_mps,
+            };
+        }
+        let roll = g.bank_ff_rad + self.course.update(course_err, dt_s);
+        // Too fast → pitch up.
+        let speed_err = airspeed_mps - g.airspeed_sp_mps;
+        let pitch = c.glide_pitch_rad + self.speed.update(speed_err, dt_s);
+        let finite_or = |x: f64, d: f64| if x.is_finite() { x } else { d };
+        AttitudeTarget {
+            roll_sp_rad: finite_or(roll, 0.0).clamp(-c.bank_max_rad, c.bank_max_rad),
+            pitch_sp_rad: finite_or(pitch, c.glide_pitch_rad)
+                .clamp(c.pitch_min_rad, c.pitch_max_rad),
+            airspeed_sp_mps: g.airspeed_sp_mps,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn small_errors_give_the_plain_pi() {
+        // Given kp 2, ki 0.5, limit 1, α 0.2, when the error is 0.1 for 1 s,
+        // then the output is kp·e + ki·∫e = 0.2 + 0.05.
+        let mut pi = SaturatedPi::new(2.0, 0.5, 1.0, 0.2);
+        let mut out = 0.0;
+        for _ in 0..10 {
+            out = pi.update(0.1, 0.1);
+        }
+        assert!((out - (0.2 + 0.5 * 0.1 * 1.0)).abs() < 1e-9, "{out}");
+    }
+
+    #[test]
+    fn output_saturates_at_one_minus_alpha_of_the_bound() {
+        let mut pi = SaturatedPi::new(10.0, 1.0, 0.5, 0.2);
+        let out = pi.update(3.0, 0.1);
+        assert!((out - 0.4).abs() < 1e-12, "(1 − 0.2)·0.5: {out}");
+        assert!((pi.update(-3.0, 0.1) + 0.4).abs() < 1e-12);
+    }
+
+    #[test]
+    fn no_windup_while_saturated() {
+        // Given a large error held for a minute (saturated), when the error
+        // reverses, then the output leaves saturation at once.
+        let mut pi = SaturatedPi::new(1.0, 0.5, 0.5, 0.2);
+        for _ in 0..600 {
+            pi.update(5.0, 0.1);
+        }
+        assert!(
+            pi.integral() < 1.0,
+            "integral stayed bounded: {}",
+            pi.integral()
+        );
+        let out = pi.update(-0.2, 0.1);
+        assert!(out < 0.4, "recovers immediately: {out}");
+    }
+
+    #[test]
+    fn non_finite_input_is_refused() {
+        let mut pi = SaturatedPi::new(1.0, 1.0, 1.0, 0.0);
+        assert_eq!(pi.update(f64::NAN, 0.1), 0.0);
+        assert_eq!(pi.update(1.0, f64::INFINITY), 0.0);
+        assert_eq!(pi.integral(), 0.0);
+    }
+}

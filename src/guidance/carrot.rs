@@ -1,0 +1,192 @@
+//! Carrot chasing (Sujit, Saripalli & Sousa 2014), the paper's Algorithm 2
+//! written as intended: θ is an angle, not a norm, and the along-track
+//! distance subtracts the cross-track part.
+//!
+//! Points are (north, east); atan2(v) means atan2(v_east, v_north): measured
+//! from north, clockwise, like a heading.
+
+use nalgebra::Vector2;
+
+use crate::units::wrap_pi;
+
+/// Below this, two points are "the same" for guidance purposes, m.
+pub const DEGENERATE_M: f64 = 1e-3;
+
+/// Angle of `v` from north, clockwise, (−π, π].
+pub fn bearing(v: Vector2<f64>) -> f64 {
+    v.y.atan2(v.x)
+}
+
+/// Unit vector at bearing `angle_rad`.
+pub fn unit(angle_rad: f64) -> Vector2<f64> {
+    Vector2::new(angle_rad.cos(), angle_rad.sin())
+}
+
+/// Result of a carrot law.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Carrot {
+    /// Desired course over ground, (−π, π].
+    pub course_sp_rad: f64,
+    pub carrot_ne_m: Vector2<f64>,
+    /// Along-track distance of p's projection from the segment start (line law).
+    pub along_m: f64,
+    /// Signed cross-track distance, right of the track positive (line law).
+    pub cross_m: f64,
+    /// Inputs were degenerate; the law fell back to something safe.
+    pub degenerate: bool,
+}
+
+/// Straight segment from `w_i` to `w_next`, aircraft at `p`, look-ahead `delta_m`:
+/// ```text
+/// R_u = |p − W_i|, θ = atan2(W_{i+1} − W_i), θ_u = atan2(p − W_i), β = θ − θ_u
+/// R = √(R_u² − (R_u sin β)²) · sign(cos β)     (along-track distance)
+/// s = W_i + (R + δ)(cos θ, sin θ),  χ_d = atan2(s − p)
+/// ```
+/// The sign on R (lost in the paper's square root) keeps the carrot ahead of
+/// an aircraft that is still behind the segment start.
+pub fn line(p: Vector2<f64>, w_i: Vector2<f64>, w_next: Vector2<f64>, delta_m: f64) -> Carrot {
+    let seg = w_next - w_i;
+    let delta_m = delta_m.max(DEGENERATE_M);
+    if seg.norm() < DEGENERATE_M {
+        // No direction: head straight for the point.
+        let to = w_next - p;
+        return Carrot {
+            course_sp_rad: if to.norm() < DEGENERATE_M {
+                0.0
+            } else {
+                bearing(to)
+            },
+            carrot_ne_m: w_next,
+            along_m: 0.0,
+            cross_m: 0.0,
+            degenerate: true,
+        };
+    }
+    let theta = bearing(seg);
+    let rel = p - w_i;
+    let r_u = rel.norm();
+    let (along_m, cross_m) = if r_u < DEGENERATE_M {
+        (0.0, 0.0)
+    } else {
+        let beta = theta - bearing(rel);
+        let along = (r_u * r_u - (r_u * beta.sin()).powi(2)).max(0.0).sqrt() * beta.cos().signum();
+        // Right of the track is positive: p is right when θ_u > θ, i.e. β < 0.
+        (along, -r_u * beta.sin())
+    };
+    let carrot = w_i + (along_m + delta_m) * unit(theta);
+    let to = carrot - p;
+    Carrot {
+        course_sp_rad: if to.norm() < DEGENERATE_M {
+            theta
+        } else {
+            wrap_pi(bearing(to))
+        },
+        carrot_ne_m: carrot,
+        along_m,
+        cross_m,
+        degenerate: false,
+    }
+}
+
+/// Circle of centre `o` and radius `r_m`, lead angle `lambda_rad` (positive:
+/// clockwise seen from above, i.e. right turns):
+/// θ_l = atan2(p − O), s = O + r (cos(θ_l + λ), sin(θ_l + λ)), χ_d = atan2(s − p).
+pub fn circle(p: Vector2<f64>, o: Vector2<f64>, r_m: f64, lambda_rad: f64) -> Carrot {
+    let rel = p - o;
+    let degenerate = rel.norm() < DEGENERATE_M || r_m < DEGENERATE_M;
+    // At the centre every direction is as good: pick north, flag it.
+    let theta_l = if rel.norm() < DEGENERATE_M {
+        0.0
+    } else {
+        bearing(rel)
+    };
+    let r = r_m.max(DEGENERATE_M);
+    let carrot = o + r * unit(theta_l + lambda_rad);
+    let to = carrot - p;
+    Carrot {
+        course_sp_rad: if to.norm() < DEGENERATE_M {
+            wrap_pi(theta_l + lambda_rad.signum() * std::f64::consts::FRAC_PI_2)
+        } else {
+            bearing(to)
+        },
+        carrot_ne_m: carrot,
+        along_m: 0.0,
+        cross_m: rel.norm() - r,
+        degenerate,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
+
+    fn v(n: f64, e: f64) -> Vector2<f64> {
+        Vector2::new(n, e)
+    }
+
+    #[test]
+    fn on_the_line_the_carrot_is_straight_ahead() {
+        // Given a segment due east and the aircraft on it, then χ_d is east.
+        let c = line(v(0.0, 100.0), v(0.0, 0.0), v(0.0, 1000.0), 50.0);
+        assert!((c.course_sp_rad - FRAC_PI_2).abs() < 1e-12);
+        assert!((c.along_m - 100.0).abs() < 1e-9 && c.cross_m.abs() < 1e-9);
+    }
+
+    #[test]
+    fn off_the_line_the_course_cuts_back_at_atan_of_cross_over_delta() {
+        // Given a segment due north and the aircraft 100 m east of it (right),
+        // with δ = 100 m, then χ_d points 45° left of the track.
+        let c = line(v(500.0, 100.0), v(0.0, 0.0), v(1000.0, 0.0), 100.0);
+        assert!((c.cross_m - 100.0).abs() < 1e-9, "right is positive");
+        assert!((c.along_m - 500.0).abs() < 1e-9);
+        assert!(
+            (c.course_sp_rad + FRAC_PI_4).abs() < 1e-12,
+            "{}",
+            c.course_sp_rad
+        );
+        // And 100 m west: 45° right.
+        let c = line(v(500.0, -100.0), v(0.0, 0.0), v(1000.0, 0.0), 100.0);
+        assert!((c.course_sp_rad - FRAC_PI_4).abs() < 1e-12);
+    }
+
+    #[test]
+    fn behind_the_start_the_carrot_is_still_ahead() {
+        // Given the aircraft 300 m before the start of a northbound segment, then
+        // the carrot is at −300 + δ along the track, not +300 + δ.
+        let c = line(v(-300.0, 0.0), v(0.0, 0.0), v(1000.0, 0.0), 100.0);
+        assert!((c.along_m + 300.0).abs() < 1e-9);
+        assert!((c.carrot_ne_m.x + 200.0).abs() < 1e-9);
+        assert!(c.course_sp_rad.abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_zero_length_segment_is_flagged_and_heads_for_the_point() {
+        let c = line(v(0.0, 0.0), v(100.0, 100.0), v(100.0, 100.0), 50.0);
+        assert!(c.degenerate);
+        assert!((c.course_sp_rad - FRAC_PI_4).abs() < 1e-12);
+        assert!(c.course_sp_rad.is_finite());
+    }
+
+    #[test]
+    fn circle_carrot_leads_by_lambda_in_the_turn_direction() {
+        // Given the aircraft on a 500 m circle due north of its centre, with a
+        // clockwise lead of 90°, the carrot is due east of the centre, and the
+        // course to it is south-east (135°).
+        let c = circle(v(500.0, 0.0), v(0.0, 0.0), 500.0, FRAC_PI_2);
+        assert!((c.carrot_ne_m - v(0.0, 500.0)).norm() < 1e-9);
+        assert!((c.course_sp_rad - 3.0 * FRAC_PI_4).abs() < 1e-12);
+        // Counter-clockwise: the carrot is due west, course south-west.
+        let c = circle(v(500.0, 0.0), v(0.0, 0.0), 500.0, -FRAC_PI_2);
+        assert!((c.course_sp_rad + 3.0 * FRAC_PI_4).abs() < 1e-12);
+        // Far outside, the course points roughly at the circle.
+        let c = circle(v(5000.0, 0.0), v(0.0, 0.0), 500.0, 0.3);
+        assert!((c.course_sp_rad.abs() - PI).abs() < 0.2);
+    }
+
+    #[test]
+    fn at_the_centre_the_circle_law_is_flagged_not_nan() {
+        let c = circle(v(0.0, 0.0), v(0.0, 0.0), 500.0, 0.5);
+        assert!(c.degenerate && c.course_sp_rad.is_finite());
+    }
+}

@@ -1,0 +1,565 @@
+//! Guidance: where to fly. Carrot chasing along the phase DAG
+//! Cruise → Loiter → Approach → Flare ([`Phase`]), in course over ground.
+//!
+//! [`LandingGeometry`] places the approach and the loiter circle for one
+//! runway, turn radius and wind; [`Guidance`] flies it. Both are pure and the
+//! planner runs exactly this code in fast time. Guidance never fails and never
+//! returns NaN: at degenerate geometry it clamps, falls back and sets a flag.
+
+pub mod carrot;
+
+use nalgebra::Vector2;
+use serde::Serialize;
+
+use crate::model::{GliderParams, GliderState};
+use crate::units::{wrap_2pi, G_MPS2};
+use carrot::{bearing, unit, Carrot};
+
+/// The flight phases, in the only order they may be entered.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Phase {
+    Cruise,
+    Loiter,
+    Approach,
+    Flare,
+}
+
+impl Phase {
+    pub fn name(self) -> &'static str {
+        match self {
+            Phase::Cruise => "cruise",
+            Phase::Loiter => "loiter",
+            Phase::Approach => "approach",
+            Phase::Flare => "flare",
+        }
+    }
+}
+
+/// A runway in the local frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Runway {
+    pub threshold_ne_m: Vector2<f64>,
+    /// Above the local origin.
+    pub height_m: f64,
+    /// Direction of landing, true.
+    pub heading_rad: f64,
+    pub length_m: f64,
+    pub width_m: f64,
+}
+
+impl Runway {
+    pub fn dir(&self) -> Vector2<f64> {
+        unit(self.heading_rad)
+    }
+
+    /// Unit vector to the right of the landing direction.
+    pub fn right(&self) -> Vector2<f64> {
+        unit(self.heading_rad + std::f64::consts::FRAC_PI_2)
+    }
+
+    /// (along from the threshold, cross right of the centreline), m.
+    pub fn along_cross(&self, p: Vector2<f64>) -> (f64, f64) {
+        let rel = p - self.threshold_ne_m;
+        (rel.dot(&self.dir()), rel.dot(&self.right()))
+    }
+
+    pub fn contains(&self, p: Vector2<f64>) -> bool {
+        let (a, c) = self.along_cross(p);
+        (0.0..=self.length_m).contains(&a) && c.abs() <= self.width_m / 2.0
+    }
+}
+
+/// Guidance tuning (daemon parameters, SI).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GuidanceConfig {
+    /// Carrot look-ahead δ, m.
+    pub lookahead_m: f64,
+    /// Loiter lead angle λ (magnitude), rad.
+    pub loiter_lead_rad: f64,
+    /// Band a transition must clear, m.
+    pub hysteresis_m: f64,
+    /// Final approach length in turn radii.
+    pub final_length_turn_radii: f64,
+    /// Where on the runway to touch down, as a fraction of its length.
+    pub touchdown_frac: f64,
+}
+
+/// Why guidance fell back: raised, never fatal.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct GuidanceFlags {
+    /// A carrot law met coincident points; it fell back to a safe course.
+    pub degenerate_geometry: bool,
+    /// The crosswind on the final reaches the airspeed: the approach cannot
+    /// be aligned; ground speed along the final was clamped.
+    pub cannot_align: bool,
+}
+
+/// Approach, loiter circle and cut-off height for one runway in one wind.
+///
+/// The circle is tangent to the final at its start U, on the aircraft's
+/// side. Its far point U' (heading downwind) is where the spiral ends: from
+/// there a downwind leg of length D ≥ 0, a half turn and a final of
+/// L₀ + D lead to the aim point. D is chosen from the height at U', so any
+/// height surplus smaller than one lap is flown off continuously instead of
+/// arriving high (the paper's fixed z_a cannot do that).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct LandingGeometry {
+    pub runway: Runway,
+    /// Where the glide path meets the runway (before the flare's float).
+    pub aim_ne_m: Vector2<f64>,
+    /// U: start of the shortest final (the paper's (x_u, y_u)).
+    pub approach_start_ne_m: Vector2<f64>,
+    /// U': where the circle heads downwind, opposite U.
+    pub downwind_start_ne_m: Vector2<f64>,
+    pub loiter_center_ne_m: Vector2<f64>,
+    pub loiter_radius_m: f64,
+    /// +1: clockwise (right turns); −1: counter-clockwise.
+    pub turn_sign: f64,
+    /// z_a: height (above the origin) at U' for the half turn and the
+    /// shortest final, from the glide model and the wind along the runway.
+    pub cutoff_height_m: f64,
+    /// Height lost per metre of ground track on the final, in this wind.
+    pub final_slope: f64,
+    /// ... on the downwind leg.
+    pub downwind_slope: f64,
+    /// ... while loitering (or in the half turn).
+    pub loiter_slope: f64,
+    /// L₀, the shortest final.
+    pub final_length_m: f64,
+    pub flags: GuidanceFlags,
+}
+
+/// Ground speed along a track of direction `dir` for true airspeed `v_tas`
+/// in wind `wind`, crabbing into the crosswind; clamped when the crosswind
+/// reaches the airspeed (`true` returned then).
+pub fn ground_speed_along(dir: Vector2<f64>, v_tas: f64, wind: Vector2<f64>) -> (f64, bool) {
+    let right = Vector2::new(-dir.y, dir.x);
+    let w_along = wind.dot(&dir);
+    let w_cross = wind.dot(&right);
+    let v2 = v_tas * v_tas - w_cross * w_cross;
+    let clamped = v2 < 0.04 * v_tas * v_tas;
+    let vg = v2.max(0.04 * v_tas * v_tas).sqrt() + w_along;
+    (vg.max(0.1 * v_tas), clamped)
+}
+
+impl LandingGeometry {
+    /// Places the final, the approach start and the loiter circle for `runway`,
+    /// as seen from the aircraft at `from` (which picks the circle's side), in
+    /// the wind `wind_ne_mps`.
+    pub fn new(
+        runway: Runway,
+        from: &GliderState,
+        wind_ne_mps: [f64; 2],
+        glider: &GliderParams,
+        cfg: &GuidanceConfig,
+    ) -> Self {
+        let wind = Vector2::new(wind_ne_mps[0], wind_ne_mps[1]);
+        let v_eas = glider.best_glide_mps;
+        let mut flags = GuidanceFlags::default();
+
+        // Loiter radius: the profile's, or larger where the true airspeed plus
+        // wind at the current height would need more than 80 % of the bank limit.
+        let h_loiter = from.height_m.max(runway.height_m);
+        let v_tas_here = glider.tas(v_eas, h_loiter);
+        let v_worst = v_tas_here + wind.norm();
+        let r_needed = v_worst * v_worst / (G_MPS2 * (0.8 * glider.bank_max_rad).tan().max(0.05));
+        let radius = glider.turn_radius_m.max(r_needed);
+
+        // Final and downwind slopes from the polar and the wind along the runway.
+        let v_tas_low = glider.tas(v_eas, runway.height_m);
+        let sink_low = glider.sink_tas_mps(v_eas, 0.0, runway.height_m);
+        let (vg_final, clamped) = ground_speed_along(runway.dir(), v_tas_low, wind);
+        let (vg_down, clamped_down) = ground_speed_along(-runway.dir(), v_tas_low, wind);
+        flags.cannot_align = clamped || clamped_down;
+        let final_slope = sink_low / vg_final;
+        let downwind_slope = sink_low / vg_down;
+
+        // The exponential flare floats past the glide path's ground point: aim
+        // short of the touchdown target by that float.
+        let sink_td = 0.5_f64.min(0.5 * sink_low);
+        let tau = glider.flare_height_m / (sink_low - sink_td).max(0.3);
+        let t_flare = tau * (1.0 + glider.flare_height_m / (tau * sink_td)).ln();
+        let float_m = (vg_final * t_flare - glider.flare_height_m / final_slope).max(0.0);
+        let target_along = cfg.touchdown_frac * runway.length_m;
+        let aim_along = (target_along - float_m).clamp(0.0, runway.length_m);
+        let aim = runway.threshold_ne_m + aim_along * runway.dir();
+
+        let final_length_m = cfg.final_length_turn_radii * radius;
+        let approach_start = aim - final_length_m * runway.dir();
+        // Leave the circle on the tangent that joins the final: the centre is
+        // one radius beside the approach start, on the side of the aircraft.
+        let side = (from.pos_ne_m() - approach_start).dot(&runway.right());
+        let turn_sign = if side >= 0.0 { 1.0 } else { -1.0 };
+        let center = approach_start + turn_sign * radius * runway.right();
+        let downwind_start = approach_start + 2.0 * turn_sign * radius * runway.right();
+
+        let loiter_bank = (v_tas_here * v_tas_here / (G_MPS2 * radius)).atan();
+        let loiter_slope = glider.sink_tas_mps(v_eas, loiter_bank, h_loiter) / v_tas_here;
+        // z_a from the glide model, not a constant: half a turn and L₀.
+        let cutoff_height_m = runway.height_m
+            + final_length_m * final_slope
+            + std::f64::consts::PI * radius * loiter_slope;
+        Self {
+            runway,
+            aim_ne_m: aim,
+            approach_start_ne_m: approach_start,
+            downwind_start_ne_m: downwind_start,
+            loiter_center_ne_m: center,
+            loiter_radius_m: radius,
+            turn_sign,
+            cutoff_height_m,
+            final_slope,
+            downwind_slope,
+            loiter_slope,
+            final_length_m,
+            flags,
+        }
+    }
+
+    /// Arc (radians, in the turn direction, [0, 2π)) on a circle about
+    /// `center` from `p`'s angle to `target`'s.
+    fn arc(&self, center: Vector2<f64>, p: Vector2<f64>, target: Vector2<f64>) -> f64 {
+        wrap_2pi(self.turn_sign * (bearing(target - center) - bearing(p - center)))
+    }
+
+    /// Arc from `p` to the downwind start U' on the loiter circle.
+    pub fn arc_to_downwind(&self, p: Vector2<f64>) -> f64 {
+        self.arc(self.loiter_center_ne_m, p, self.downwind_start_ne_m)
+    }
+
+    /// Height lost in one lap of the loiter circle.
+    pub fn lap_loss_m(&self) -> f64 {
+        2.0 * std::f64::consts::PI * self.loiter_radius_m * self.loiter_slope
+    }
+
+    /// Downwind leg that flies off `surplus_m` of height (≥ 0).
+    pub fn downwind_for(&self, surplus_m: f64) -> f64 {
+        surplus_m.max(0.0) / (self.final_slope + self.downwind_slope)
+    }
+
+    /// Height needed at `p` on the circle to follow it to U' and fly the
+    /// shortest pattern from there.
+    pub fn height_needed_on_circle(&self, p: Vector2<f64>) -> f64 {
+        self.cutoff_height_m + self.arc_to_downwind(p) * self.loiter_radius_m * self.loiter_slope
+    }
+
+    /// Height needed at `p` to glide straight to U and fly the shortest final,
+    /// with slope `slope` on the way to U.
+    pub fn height_needed_direct(&self, p: Vector2<f64>, slope: f64) -> f64 {
+        self.runway.height_m
+            + self.final_length_m * self.final_slope
+            + (p - self.approach_start_ne_m).norm() * slope
+    }
+}
+
+/// The legs of the approach phase.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Leg {
+    /// Away from the runway, parallel to the final, for `length_m`.
+    Downwind { length_m: f64 },
+    /// The half turn onto the final, about this centre.
+    Base {
+        center_ne_m: Vector2<f64>,
+        final_start_ne_m: Vector2<f64>,
+    },
+    /// Straight from where the decision was taken to the start of the final
+    /// (too low for a pattern).
+    Intercept { from_ne_m: Vector2<f64> },
+    /// Along the extended centreline from this point to the aim point and on.
+    Final { start_ne_m: Vector2<f64> },
+}
+
+/// What guidance asks of the path follower.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct GuidanceOutput {
+    pub phase: Phase,
+    pub course_sp_rad: f64,
+    pub airspeed_sp_mps: f64,
+    /// Bank feed-forward for circles, rad (0 on straight legs).
+    pub bank_ff_rad: f64,
+    /// Height above the runway.
+    pub height_agl_m: f64,
+    /// Rough remaining ground track to the aim point, m.
+    pub distance_to_go_m: f64,
+    pub flags: GuidanceFlags,
+}
+
+/// The phase machine and its memory.
+#[derive(Debug, Clone)]
+pub struct Guidance {
+    pub geometry: LandingGeometry,
+    cfg: GuidanceConfig,
+    phase: Phase,
+    leg: Leg,
+    /// Start of the cruise line (where guidance began).
+    cruise_from: Vector2<f64>,
+    /// The exit decision is taken once per pass of U'.
+    decided_this_pass: bool,
+    /// Energy surplus at the first loiter entry or direct approach, m.
+    margin_m: Option<f64>,
+}
+
+/// Airspeed schedule: best glide, plus half the headwind (speed to fly for
+/// range), within [V*, 1.3 V*].
+fn speed_to_fly(glider: &GliderParams, course_rad: f64, wind: Vector2<f64>) -> f64 {
+    let headwind = -wind.dot(&unit(course_rad));
+    (glider.best_glide_mps + 0.5 * headwind.max(0.0)).min(1.3 * glider.best_glide_mps)
+}
+
+impl Guidance {
+    pub fn new(geometry: LandingGeometry, start: &GliderState, cfg: GuidanceConfig) -> Self {
+        Self {
+            leg: Leg::Final {
+                start_ne_m: geometry.approach_start_ne_m,
+            },
+            geometry,
+            cfg,
+            phase: Phase::Cruise,
+            cruise_from: start.pos_ne_m(),
+            decided_this_pass: false,
+            margin_m: None,
+        }
+    }
+
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    pub fn leg(&self) -> Leg {
+        self.leg
+    }
+
+    /// Energy surplus when the loiter was entered (or the approach begun
+    /// without one), m of height; `None` before that.
+    pub fn margin_m(&self) -> Option<f64> {
+        self.margin_m
+    }
+
+    fn start_pattern(&mut self, downwind_m: f64) {
+        self.phase = Phase::Approach;
+        self.leg = Leg::Downwind {
+            length_m: downwind_m,
+        };
+    }
+
+    fn start_direct_final(&mut self, from: Vector2<f64>) {
+        self.phase = Phase::Approach;
+        self.leg = Leg::Intercept { from_ne_m: from };
+    }
+
+    /// One guidance step from the aircraft state and the wind estimate.
+    pub fn update(
+        &mut self,
+        s: &GliderState,
+        wind_ne_mps: [f64; 2],
+        glider: &GliderParams,
+    ) -> GuidanceOutput {
+        let g = self.geometry;
+        let p = if s.north_m.is_finite() && s.east_m.is_finite() {
+            s.pos_ne_m()
+        } else {
+            g.aim_ne_m
+        };
+        let wind = Vector2::new(wind_ne_mps[0], wind_ne_mps[1]);
+        let wind = if wind.x.is_finite() && wind.y.is_finite() {
+            wind
+        } else {
+            Vector2::zeros()
+        };
+        let h = if s.height_m.is_finite() {
+            s.height_m
+        } else {
+            g.runway.height_m
+        };
+        let agl = h - g.runway.height_m;
+        let hyst = self.cfg.hysteresis_m;
+        let dir = g.runway.dir();
+        let to_start = g.approach_start_ne_m - p;
+        let cruise_dir = if to_start.norm() > 1.0 {
+            to_start / to_start.norm()
+        } else {
+            dir
+        };
+        let v_tas = glider.tas(glider.best_glide_mps, h);
+        let (vg_direct, _) = ground_speed_along(cruise_dir, v_tas, wind);
+        let direct_slope = glider.sink_tas_mps(glider.best_glide_mps, 0.0, h) / vg_direct;
+        let need_direct = g.height_needed_direct(p, direct_slope);
+
+        // Transitions: forward only, each with its hysteresis band.
+        if self.phase < Phase::Flare && agl <= glider.flare_height_m {
+            self.phase = Phase::Flare;
+        }
+        if self.phase == Phase::Cruise {
+            let near_circle = (p - g.loiter_center_ne_m).norm() <= g.loiter_radius_m + hyst;
+            if h <= need_direct + hyst {
+                // Too low for a pattern: straight for the final.
+                self.margin_m.get_or_insert(h - need_direct);
+                self.start_direct_final(p);
+            } else if near_circle {
+                self.margin_m
+                    .get_or_insert(h - g.height_needed_on_circle(p));
+                self.phase = Phase::Loiter;
+            }
+        }
+        if self.phase == Phase::Loiter {
+            let arc = g.arc_to_downwind(p);
+            let window = (self.cfg.lookahead_m / g.loiter_radius_m).clamp(0.05, 0.5);
+            if arc > std::f64::consts::PI {
+                self.decided_this_pass = false;
+            }
+            if h + hyst < g.height_needed_on_circle(p) && h + hyst < need_direct {
+                // Cannot afford the way round: cut across to the final.
+                self.start_direct_final(p);
+            } else if arc <= window && !self.decided_this_pass {
+                self.decided_this_pass = true;
+                let surplus = h - g.cutoff_height_m;
+                if surplus <= g.lap_loss_m() + hyst {
+                    self.start_pattern(g.downwind_for(surplus));
+                }
+            }
+        }
+
+        // Legs of the approach.
+        if self.phase >= Phase::Approach {
+            match self.leg {
+                Leg::Downwind { length_m } => {
+                    let along = (p - g.downwind_start_ne_m).dot(&(-dir));
+                    if along >= length_m {
+                        self.leg = Leg::Base {
+                            center_ne_m: g.loiter_center_ne_m - length_m * dir,
+                            final_start_ne_m: g.approach_start_ne_m - length_m * dir,
+                        };
+                    }
+                }
+                Leg::Base {
+                    center_ne_m,
+                    final_start_ne_m,
+                } => {
+                    let arc = g.arc(center_ne_m, p, final_start_ne_m);
+                    let window = (self.cfg.lookahead_m / g.loiter_radius_m).clamp(0.05, 0.5);
+                    if arc <= window || arc >= 1.5 * std::f64::consts::PI {
+                        self.leg = Leg::Final {
+                            start_ne_m: final_start_ne_m,
+                        };
+                    }
+                }
+                Leg::Intercept { from_ne_m } => {
+                    // On to the final once U is abeam or within a look-ahead.
+                    let u = g.approach_start_ne_m;
+                    let past_u = (p - u).dot(&dir) >= 0.0
+                        && (p - u).dot(&g.runway.right()).abs() < self.cfg.lookahead_m;
+                    if (u - p).norm() <= self.cfg.lookahead_m
+                        || past_u
+                        || (u - from_ne_m).norm() < 1.0
+                    {
+                        self.leg = Leg::Final { start_ne_m: u };
+                    }
+                }
+                Leg::Final { .. } => {}
+            }
+        }
+
+        let mut flags = g.flags;
+        let circle_ff = |center_dist_vg: f64| {
+            let vg = center_dist_vg.max(0.5 * v_tas);
+            g.turn_sign * (vg * vg / (G_MPS2 * g.loiter_radius_m)).atan()
+        };
+        let to_aim_along = (g.aim_ne_m - p).dot(&dir);
+        let (carrot, bank_ff, airspeed_sp, to_go): (Carrot, f64, f64, f64) =
+            match (self.phase, self.leg) {
+                (Phase::Cruise, _) => {
+                    let c = carrot::line(
+                        p,
+                        self.cruise_from,
+                        g.loiter_center_ne_m,
+                        self.cfg.lookahead_m,
+                    );
+                    let to_go = (g.loiter_center_ne_m - p).norm() + g.final_length_m;
+                    (c, 0.0, speed_to_fly(glider, c.course_sp_rad, wind), to_go)
+                }
+                (Phase::Loiter, _) => {
+                    let lambda = g.turn_sign * self.cfg.loiter_lead_rad;
+                    let c = carrot::circle(p, g.loiter_center_ne_m, g.loiter_radius_m, lambda);
+                    let to_go = g.arc_to_downwind(p) * g.loiter_radius_m
+                        + std::f64::consts::PI * g.loiter_radius_m
+                        + g.final_length_m;
+                    (
+                        c,
+                        circle_ff(s.groundspeed_mps()),
+                        glider.best_glide_mps,
+                        to_go,
+                    )
+                }
+                (_, Leg::Downwind { length_m }) => {
+                    let end = g.downwind_start_ne_m - length_m * dir;
+                    let c = carrot::line(p, g.downwind_start_ne_m, end, self.cfg.lookahead_m);
+                    let to_go = (end - p).norm()
+                        + std::f64::consts::PI * g.loiter_radius_m
+                        + g.final_length_m
+                        + length_m;
+                    (c, 0.0, glider.best_glide_mps, to_go)
+                }
+                (
+                    _,
+                    Leg::Base {
+                        center_ne_m,
+                        final_start_ne_m,
+                    },
+                ) => {
+                    let lambda = g.turn_sign * self.cfg.loiter_lead_rad;
+                    let c = carrot::circle(p, center_ne_m, g.loiter_radius_m, lambda);
+                    let to_go = g.arc(center_ne_m, p, final_start_ne_m) * g.loiter_radius_m
+                        + to_aim_along.max(0.0);
+                    (
+                        c,
+                        circle_ff(s.groundspeed_mps()),
+                        glider.best_glide_mps,
+                        to_go,
+                    )
+                }
+                (_, Leg::Intercept { from_ne_m }) => {
+                    let c = carrot::line(p, from_ne_m, g.approach_start_ne_m, self.cfg.lookahead_m);
+                    let to_go = (g.approach_start_ne_m - p).norm() + g.final_length_m;
+                    (c, 0.0, speed_to_fly(glider, c.course_sp_rad, wind), to_go)
+                }
+                (_, Leg::Final { start_ne_m }) => {
+                    let c = carrot::line(p, start_ne_m, g.aim_ne_m, self.cfg.lookahead_m);
+                    let to_go = to_aim_along.max(0.0);
+                    // Above the glide path fly faster (a steeper glide); below it,
+                    // best glide is all there is.
+                    let high_m = h - (g.runway.height_m + to_go * g.final_slope);
+                    let v = if self.phase == Phase::Flare {
+                        glider.touchdown_airspeed_mps
+                    } else {
+                        (speed_to_fly(glider, c.course_sp_rad, wind) + 0.05 * high_m.max(0.0))
+                            .min(1.3 * glider.best_glide_mps)
+                    };
+                    (c, 0.0, v, to_go)
+                }
+            };
+        flags.degenerate_geometry |= carrot.degenerate;
+        let course = if carrot.course_sp_rad.is_finite() {
+            carrot.course_sp_rad
+        } else {
+            g.runway.heading_rad
+        };
+        GuidanceOutput {
+            phase: self.phase,
+            course_sp_rad: course,
+            airspeed_sp_mps: airspeed_sp.clamp(glider.min_airspeed_mps, glider.max_airspeed_mps),
+            bank_ff_rad: if bank_ff.is_finite() && self.phase != Phase::Flare {
+                bank_ff
+            } else {
+                0.0
+            },
+            height_agl_m: agl,
+            distance_to_go_m: if to_go.is_finite() { to_go } else { 0.0 },
+            flags,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;

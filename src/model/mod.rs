@@ -1,0 +1,380 @@
+//! The planning model: a 3-DOF point-mass glider over the local tangent
+//! plane (../shared/DESIGN.md, "The models"). The planner flies it in fast
+//! time; `masc sim` and the bridge's built-in backend fly it as the plant.
+//!
+//! States: north, east, height, heading ψ (of the air velocity), bank φ,
+//! equivalent airspeed V. Bank follows its target with a first-order lag;
+//! ψ̇ = g·tan φ / V_true; airspeed follows its target with a lag (the
+//! autopilot's pitch loop); sink comes from the polar, raised in a turn by the
+//! load factor (sink ∝ n^1.5, n = 1/cos φ), and energy traded when the
+//! airspeed changes; ground velocity = air velocity + wind.
+
+pub mod atmosphere;
+pub mod weather;
+
+use nalgebra::Vector2;
+use serde::Serialize;
+
+use crate::params::aircraft::AircraftProfile;
+use crate::units::{wrap_pi, G_MPS2};
+
+/// Sink against equivalent airspeed, wings level, sea-level density.
+#[derive(Debug, Clone)]
+pub struct Polar {
+    airspeed_mps: Vec<f64>,
+    sink_mps: Vec<f64>,
+    best_glide_mps: f64,
+    glide_ratio: f64,
+}
+
+impl Polar {
+    /// From measured points where the profile has them, else from the glide
+    /// ratio and best-glide speed with the classic parabolic drag polar.
+    pub fn new(
+        best_glide_mps: f64,
+        glide_ratio: f64,
+        airspeed_mps: &[f64],
+        sink_mps: &[f64],
+    ) -> Self {
+        Self {
+            airspeed_mps: airspeed_mps.to_vec(),
+            sink_mps: sink_mps.to_vec(),
+            best_glide_mps,
+            glide_ratio,
+        }
+    }
+
+    /// Parabolic drag polar: minimum drag at V*, where L/D = E; sink(V) =
+    /// V*/(2E)·((V/V*)³ + V*/V).
+    fn analytic(&self, v: f64) -> f64 {
+        let r = v / self.best_glide_mps;
+        self.best_glide_mps / (2.0 * self.glide_ratio) * (r * r * r + 1.0 / r)
+    }
+
+    /// Wings-level sink at equivalent airspeed `v_eas`, m/s (positive down,
+    /// equivalent units: multiply by √(ρ0/ρ) for the true sink).
+    pub fn sink_mps(&self, v_eas: f64) -> f64 {
+        let v = v_eas.max(1.0);
+        let (vs, ss) = (&self.airspeed_mps, &self.sink_mps);
+        if vs.len() < 2 {
+            return self.analytic(v);
+        }
+        let last = vs.len() - 1;
+        if v <= vs[0] {
+            return ss[0] * self.analytic(v) / self.analytic(vs[0]);
+        }
+        if v >= vs[last] {
+            return ss[last] * self.analytic(v) / self.analytic(vs[last]);
+        }
+        let i = vs
+            .partition_point(|x| *x <= v)
+            .saturating_sub(1)
+            .min(last - 1);
+        let f = (v - vs[i]) / (vs[i + 1] - vs[i]);
+        ss[i] + f * (ss[i + 1] - ss[i])
+    }
+
+    /// Still-air glide ratio at `v_eas`, wings level.
+    pub fn glide_ratio_at(&self, v_eas: f64) -> f64 {
+        v_eas / self.sink_mps(v_eas)
+    }
+}
+
+/// Everything the model needs from the aircraft profile.
+#[derive(Debug, Clone)]
+pub struct GliderParams {
+    pub polar: Polar,
+    pub best_glide_mps: f64,
+    pub min_airspeed_mps: f64,
+    pub max_airspeed_mps: f64,
+    pub stall_speed_mps: f64,
+    pub bank_max_rad: f64,
+    pub roll_rate_max_radps: f64,
+    pub roll_time_constant_s: f64,
+    pub airspeed_time_constant_s: f64,
+    pub turn_radius_m: f64,
+    pub flare_height_m: f64,
+    pub touchdown_airspeed_mps: f64,
+    /// Mean sea level altitude of the local frame's height 0 (for density).
+    pub origin_alt_msl_m: f64,
+}
+
+impl GliderParams {
+    /// The engine-out model of `profile`, with the bank limit `bank_max_rad`
+    /// (the tighter of profile and daemon envelopes).
+    pub fn engine_out(profile: &AircraftProfile, bank_max_rad: f64, origin_alt_msl_m: f64) -> Self {
+        let g = &profile.engine_out;
+        Self {
+            polar: Polar::new(
+                g.best_glide_airspeed_mps,
+                g.glide_ratio,
+                &g.polar_airspeed_mps,
+                &g.polar_sink_mps,
+            ),
+            best_glide_mps: g.best_glide_airspeed_mps,
+            min_airspeed_mps: profile.min_controllable_airspeed_mps(),
+            max_airspeed_mps: profile.envelope.airspeed_max_mps,
+            stall_speed_mps: g.stall_speed_mps,
+            bank_max_rad: bank_max_rad.min(profile.envelope.bank_max_deg.to_radians()),
+            roll_rate_max_radps: profile.envelope.roll_rate_max_degps.to_radians(),
+            roll_time_constant_s: profile.dynamics.roll_time_constant_s,
+            airspeed_time_constant_s: profile.dynamics.airspeed_time_constant_s,
+            turn_radius_m: profile.dynamics.turn_radius_m,
+            flare_height_m: profile.flare.flare_height_m,
+            touchdown_airspeed_mps: profile.flare.touchdown_airspeed_mps,
+            origin_alt_msl_m,
+        }
+    }
+
+    /// True airspeed for an equivalent airspeed at local height `height_m`.
+    pub fn tas(&self, v_eas: f64, height_m: f64) -> f64 {
+        atmosphere::tas_from_eas(v_eas, self.origin_alt_msl_m + height_m)
+    }
+
+    /// True sink rate at `v_eas`, bank `bank_rad`, height `height_m`.
+    pub fn sink_tas_mps(&self, v_eas: f64, bank_rad: f64, height_m: f64) -> f64 {
+        let n = 1.0 / bank_rad.cos().abs().max(0.2);
+        let sink_eas = self.polar.sink_mps(v_eas) * n.powf(1.5);
+        sink_eas * self.tas(1.0, height_m)
+    }
+}
+
+/// The glider's state.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct GliderState {
+    pub t_s: f64,
+    pub north_m: f64,
+    pub east_m: f64,
+    /// Above the local origin.
+    pub height_m: f64,
+    /// Direction of the air velocity, true, (−π, π].
+    pub heading_rad: f64,
+    pub bank_rad: f64,
+    /// Equivalent airspeed.
+    pub airspeed_mps: f64,
+    /// Last step's vertical speed, m/s, positive up.
+    pub climb_mps: f64,
+    /// Last step's ground velocity (north, east), m/s.
+    pub vel_ne_mps: [f64; 2],
+}
+
+impl GliderState {
+    pub fn pos_ne_m(&self) -> Vector2<f64> {
+        Vector2::new(self.north_m, self.east_m)
+    }
+
+    /// Course over ground, from the last step's ground velocity.
+    pub fn course_rad(&self) -> f64 {
+        let [n, e] = self.vel_ne_mps;
+        if n.hypot(e) < 0.1 {
+            self.heading_rad
+        } else {
+            e.atan2(n)
+        }
+    }
+
+    pub fn groundspeed_mps(&self) -> f64 {
+        self.vel_ne_mps[0].hypot(self.vel_ne_mps[1])
+    }
+}
+
+/// What the autopilot is asked for.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ModelInput {
+    pub bank_sp_rad: f64,
+    pub airspeed_sp_mps: f64,
+    /// In the flare the vertical speed is set by the flare law
+    /// ([`flare_climb_mps`]) instead of by the polar.
+    pub flare_climb_mps: Option<f64>,
+}
+
+/// Advances the glider by `dt_s` in the wind `wind_ne_mps` (air-mass
+/// velocity, north/east) with vertical air motion `wind_up_mps`.
+pub fn step(
+    p: &GliderParams,
+    s: &mut GliderState,
+    u: &ModelInput,
+    wind_ne_mps: [f64; 2],
+    wind_up_mps: f64,
+    dt_s: f64,
+) {
+    // Bank: first-order lag towards the (clamped) target, rate limited.
+    let bank_sp = u.bank_sp_rad.clamp(-p.bank_max_rad, p.bank_max_rad);
+    let lag = 1.0 - (-dt_s / p.roll_time_constant_s).exp();
+    let dbank = ((bank_sp - s.bank_rad) * lag)
+        .clamp(-p.roll_rate_max_radps * dt_s, p.roll_rate_max_radps * dt_s);
+    s.bank_rad += dbank;
+
+    // Airspeed: the autopilot's pitch loop, as a lag.
+    let v_sp = u
+        .airspeed_sp_mps
+        .clamp(p.stall_speed_mps, p.max_airspeed_mps);
+    let v_old = s.airspeed_mps;
+    let v_lag = 1.0 - (-dt_s / p.airspeed_time_constant_s).exp();
+    s.airspeed_mps += (v_sp - s.airspeed_mps) * v_lag;
+    let v = s.airspeed_mps.max(1.0);
+
+    let v_tas = p.tas(v, s.height_m);
+    let climb_air = if let Some(climb) = u.flare_climb_mps {
+        climb
+    } else {
+        // Energy: slowing down buys height (V·dV/g), speeding up costs it.
+        let dv_tas = p.tas(v, s.height_m) - p.tas(v_old.max(1.0), s.height_m);
+        -p.sink_tas_mps(v, s.bank_rad, s.height_m) - v_tas * dv_tas / (G_MPS2 * dt_s)
+    };
+    // ψ̇ = g tan φ / V (coordinated turn).
+    s.heading_rad = wrap_pi(s.heading_rad + G_MPS2 * s.bank_rad.tan() / v_tas * dt_s);
+    let v_h = (v_tas * v_tas - climb_air * climb_air).max(0.0).sqrt();
+    let vn = v_h * s.heading_rad.cos() + wind_ne_mps[0];
+    let ve = v_h * s.heading_rad.sin() + wind_ne_mps[1];
+    s.north_m += vn * dt_s;
+    s.east_m += ve * dt_s;
+    s.climb_mps = climb_air + wind_up_mps;
+    s.height_m += s.climb_mps * dt_s;
+    s.vel_ne_mps = [vn, ve];
+    s.t_s += dt_s;
+}
+
+/// Vertical speed of the exponential flare at `height_agl_m` above the
+/// runway: ḣ = −(h/τ + sink_td), τ chosen so that at the flare height it
+/// matches the glide sink `sink_glide_mps`.
+pub fn flare_climb_mps(
+    height_agl_m: f64,
+    flare_height_m: f64,
+    sink_glide_mps: f64,
+    sink_touchdown_mps: f64,
+) -> f64 {
+    let tau_s = flare_height_m / (sink_glide_mps - sink_touchdown_mps).max(0.3);
+    -(height_agl_m.max(0.0) / tau_s + sink_touchdown_mps)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cessna() -> GliderParams {
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("params/aircraft/cessna172.toml");
+        let profile = AircraftProfile::load(&path).expect("profile");
+        GliderParams::engine_out(&profile, 30f64.to_radians(), 0.0)
+    }
+
+    fn level(height_m: f64, v: f64) -> GliderState {
+        GliderState {
+            t_s: 0.0,
+            north_m: 0.0,
+            east_m: 0.0,
+            height_m,
+            heading_rad: 0.0,
+            bank_rad: 0.0,
+            airspeed_mps: v,
+            climb_mps: 0.0,
+            vel_ne_mps: [v, 0.0],
+        }
+    }
+
+    #[test]
+    fn polar_interpolates_points_and_extrapolates_smoothly() {
+        let p = Polar::new(35.0, 9.4, &[33.4, 35.0, 36.0], &[3.63, 3.72, 3.71]);
+        assert!((p.sink_mps(35.0) - 3.72).abs() < 1e-12);
+        assert!((p.sink_mps(34.2) - (3.63 + 0.5 * 0.09)).abs() < 1e-9);
+        // Far outside the points the parabolic shape takes over, and sink grows.
+        assert!(p.sink_mps(50.0) > p.sink_mps(36.0) * 1.5);
+        assert!(p.sink_mps(28.0) > p.sink_mps(33.4));
+        let analytic = Polar::new(7.5, 7.3, &[], &[]);
+        assert!(
+            (analytic.glide_ratio_at(7.5) - 7.3).abs() < 1e-9,
+            "L/D max at best glide"
+        );
+        assert!(analytic.glide_ratio_at(9.0) < 7.3 && analytic.glide_ratio_at(6.5) < 7.3);
+    }
+
+    #[test]
+    fn wings_level_glide_matches_the_polar_in_still_air() {
+        // Given best glide at sea level, when gliding 60 s wings level, then
+        // distance / height lost is the polar's glide ratio.
+        let p = GliderParams {
+            origin_alt_msl_m: 0.0,
+            ..cessna()
+        };
+        let mut s = level(500.0, 35.0);
+        let u = ModelInput {
+            bank_sp_rad: 0.0,
+            airspeed_sp_mps: 35.0,
+            flare_climb_mps: None,
+        };
+        for _ in 0..600 {
+            step(&p, &mut s, &u, [0.0, 0.0], 0.0, 0.1);
+        }
+        let ratio = s.north_m / (500.0 - s.height_m);
+        // At ~460 m density is 4 % lower: the ratio stays, the speeds rise.
+        assert!((ratio - 35.0 / 3.72).abs() < 0.05, "L/D {ratio}");
+    }
+
+    #[test]
+    fn a_turn_at_30_degrees_follows_g_tan_phi_over_v_and_sinks_more() {
+        let p = GliderParams {
+            origin_alt_msl_m: 0.0,
+            ..cessna()
+        };
+        let mut s = level(100.0, 35.0);
+        s.bank_rad = 30f64.to_radians();
+        let u = ModelInput {
+            bank_sp_rad: 30f64.to_radians(),
+            airspeed_sp_mps: 35.0,
+            flare_climb_mps: None,
+        };
+        step(&p, &mut s, &u, [0.0, 0.0], 0.0, 0.01);
+        let v_tas = p.tas(35.0, 100.0);
+        let expected_rate = G_MPS2 * 30f64.to_radians().tan() / v_tas;
+        assert!((s.heading_rad / 0.01 - expected_rate).abs() < 1e-3);
+        // n = 1.155, n^1.5 = 1.241.
+        let wings_level = p.sink_tas_mps(35.0, 0.0, 100.0);
+        assert!(
+            (-s.climb_mps / wings_level - 1.2408).abs() < 2e-3,
+            "{}",
+            -s.climb_mps / wings_level
+        );
+    }
+
+    #[test]
+    fn wind_adds_to_the_ground_track() {
+        let p = cessna();
+        let mut s = level(1000.0, 35.0);
+        let u = ModelInput {
+            bank_sp_rad: 0.0,
+            airspeed_sp_mps: 35.0,
+            flare_climb_mps: None,
+        };
+        step(&p, &mut s, &u, [0.0, 10.0], 0.0, 1.0);
+        assert!((s.east_m - 10.0).abs() < 1e-9);
+        assert!((s.course_rad() - (10.0f64).atan2(s.vel_ne_mps[0])).abs() < 1e-12);
+    }
+
+    #[test]
+    fn bank_lags_and_respects_the_roll_rate_limit() {
+        let p = cessna();
+        let mut s = level(1000.0, 35.0);
+        let u = ModelInput {
+            bank_sp_rad: 1.0,
+            airspeed_sp_mps: 35.0,
+            flare_climb_mps: None,
+        };
+        step(&p, &mut s, &u, [0.0, 0.0], 0.0, 0.1);
+        assert!(s.bank_rad <= p.roll_rate_max_radps * 0.1 + 1e-12);
+        for _ in 0..200 {
+            step(&p, &mut s, &u, [0.0, 0.0], 0.0, 0.1);
+        }
+        assert!(
+            (s.bank_rad - p.bank_max_rad).abs() < 1e-6,
+            "clamped to the envelope"
+        );
+    }
+
+    #[test]
+    fn the_flare_law_is_continuous_and_reaches_the_touchdown_sink() {
+        let at_top = flare_climb_mps(8.0, 8.0, 3.7, 0.5);
+        assert!((at_top + 3.7).abs() < 1e-9);
+        assert!((flare_climb_mps(0.0, 8.0, 3.7, 0.5) + 0.5).abs() < 1e-9);
+    }
+}

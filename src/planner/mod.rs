@@ -1,0 +1,455 @@
+//! The feasibility planner: fly every candidate site in fast time with the
+//! planning model and the *same* guidance and control the daemon flies
+//! online, judge each landing, rank the feasible ones (the paper's
+//! Algorithm 1). Also the reachable footprint, for display.
+
+pub mod setup;
+
+use std::time::Instant;
+
+use nalgebra::Vector2;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::control::{AttitudeTarget, PathFollower};
+use crate::guidance::{Guidance, LandingGeometry, Phase, Runway};
+use crate::model::weather::WindSample;
+use crate::model::{self, flare_climb_mps, GliderState, ModelInput};
+use crate::params::daemon::SiteSelection;
+use crate::units::wrap_pi;
+pub use setup::Setup;
+
+/// One point of a flown or predicted track.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TrackPoint {
+    pub t_s: f64,
+    pub north_m: f64,
+    pub east_m: f64,
+    pub height_m: f64,
+    pub airspeed_mps: f64,
+    pub bank_rad: f64,
+    pub phase: Phase,
+}
+
+/// Where and how the glider met the ground.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Touchdown {
+    pub t_s: f64,
+    pub north_m: f64,
+    pub east_m: f64,
+    /// From the threshold along the runway heading.
+    pub along_m: f64,
+    /// Right of the centreline positive.
+    pub cross_m: f64,
+    /// Heading (air velocity) minus runway heading, (−π, π].
+    pub heading_err_rad: f64,
+    pub sink_mps: f64,
+    pub airspeed_mps: f64,
+    pub bank_rad: f64,
+}
+
+/// A whole closed-loop flight to one runway.
+#[derive(Debug, Clone, Serialize)]
+pub struct Flight {
+    pub track: Vec<TrackPoint>,
+    pub touchdown: Option<Touchdown>,
+    pub geometry: LandingGeometry,
+    /// Height surplus at loiter entry (or direct approach), m.
+    pub margin_m: Option<f64>,
+    /// After the start, above 10 m over the runway.
+    pub min_airspeed_mps: f64,
+    pub max_bank_rad: f64,
+    pub max_pitch_sp_rad: f64,
+    pub min_pitch_sp_rad: f64,
+    /// (phase, time entered).
+    pub phases: Vec<(Phase, f64)>,
+    pub end_t_s: f64,
+}
+
+/// Flies `start` to `runway` until touchdown or `t_max_s`. Guidance and the
+/// geometry use `wind_estimate_ne_mps`; the plant flies `plant_wind` (the same
+/// steady wind in the planner, the scenario's weather in `masc sim`).
+pub fn fly(
+    setup: &Setup,
+    start: &GliderState,
+    runway: Runway,
+    wind_estimate: &mut dyn FnMut(f64) -> [f64; 2],
+    plant_wind: &mut dyn FnMut(f64, f64, f64) -> WindSample,
+    t_max_s: f64,
+    record_every_s: f64,
+) -> Flight {
+    let glider = &setup.glider;
+    let dt = setup.step_s;
+    let mut s = *start;
+    let w0 = wind_estimate(s.height_m);
+    let geometry = LandingGeometry::new(runway, &s, w0, glider, &setup.guidance);
+    let mut guidance = Guidance::new(geometry, &s, setup.guidance);
+    let mut follower = PathFollower::new(setup.control);
+    let mut flight = Flight {
+        track: Vec::with_capacity(
+            ((t_max_s - s.t_s) / record_every_s.max(dt)).clamp(16.0, 20_000.0) as usize,
+        ),
+        touchdown: None,
+        geometry,
+        margin_m: None,
+        min_airspeed_mps: f64::INFINITY,
+        max_bank_rad: 0.0,
+        max_pitch_sp_rad: f64::NEG_INFINITY,
+        min_pitch_sp_rad: f64::INFINITY,
+        phases: vec![(Phase::Cruise, s.t_s)],
+        end_t_s: s.t_s,
+    };
+    let mut next_record = s.t_s;
+    let sink_td =
+        0.5_f64.min(0.5 * glider.sink_tas_mps(glider.best_glide_mps, 0.0, runway.height_m));
+    while s.t_s < t_max_s {
+        let wind_est = wind_estimate(s.height_m);
+        let g = guidance.update(&s, wind_est, glider);
+        if g.phase != flight.phases.last().map_or(Phase::Cruise, |p| p.0) {
+            flight.phases.push((g.phase, s.t_s));
+        }
+        let target: AttitudeTarget = follower.update(&g, s.course_rad(), s.airspeed_mps, dt);
+        let flare = (g.phase == Phase::Flare).then(|| {
+            let glide_sink = glider.sink_tas_mps(glider.best_glide_mps, 0.0, runway.height_m);
+            flare_climb_mps(g.height_agl_m, glider.flare_height_m, glide_sink, sink_td)
+        });
+        let input = ModelInput {
+            bank_sp_rad: target.roll_sp_rad,
+            airspeed_sp_mps: target.airspeed_sp_mps,
+            flare_climb_mps: flare,
+        };
+        let w = plant_wind(s.t_s, s.height_m, dt);
+        if s.t_s >= next_record {
+            flight.track.push(point(&s, g.phase));
+            next_record += record_every_s;
+        }
+        model::step(glider, &mut s, &input, w.ne_mps, w.up_mps, dt);
+        if s.height_m - runway.height_m > 10.0 {
+            flight.min_airspeed_mps = flight.min_airspeed_mps.min(s.airspeed_mps);
+        }
+        flight.max_bank_rad = flight.max_bank_rad.max(s.bank_rad.abs());
+        flight.max_pitch_sp_rad = flight.max_pitch_sp_rad.max(target.pitch_sp_rad);
+        flight.min_pitch_sp_rad = flight.min_pitch_sp_rad.min(target.pitch_sp_rad);
+        if s.height_m <= runway.height_m {
+            let (along_m, cross_m) = runway.along_cross(s.pos_ne_m());
+            flight.touchdown = Some(Touchdown {
+                t_s: s.t_s,
+                north_m: s.north_m,
+                east_m: s.east_m,
+                along_m,
+                cross_m,
+                heading_err_rad: wrap_pi(s.heading_rad - runway.heading_rad),
+                sink_mps: -s.climb_mps,
+                airspeed_mps: s.airspeed_mps,
+                bank_rad: s.bank_rad,
+            });
+            break;
+        }
+    }
+    flight.track.push(point(&s, guidance.phase()));
+    flight.margin_m = guidance.margin_m();
+    flight.end_t_s = s.t_s;
+    flight
+}
+
+fn point(s: &GliderState, phase: Phase) -> TrackPoint {
+    TrackPoint {
+        t_s: s.t_s,
+        north_m: s.north_m,
+        east_m: s.east_m,
+        height_m: s.height_m,
+        airspeed_mps: s.airspeed_mps,
+        bank_rad: s.bank_rad,
+        phase,
+    }
+}
+
+/// Why a site is not feasible.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Infeasible {
+    /// Touches down before the threshold (or off to the side before it).
+    LandsShort {
+        by_m: f64,
+    },
+    OvershootsRunway {
+        by_m: f64,
+    },
+    CannotAlign {
+        cross_m: f64,
+    },
+    EnvelopeViolated {
+        what: String,
+    },
+    MarginTooSmall {
+        margin_m: f64,
+        min_m: f64,
+    },
+    Timeout {
+        after_s: f64,
+    },
+}
+
+impl std::fmt::Display for Infeasible {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Infeasible::LandsShort { by_m } => write!(f, "lands short by {by_m:.0} m"),
+            Infeasible::OvershootsRunway { by_m } => {
+                write!(f, "overshoots the runway by {by_m:.0} m")
+            }
+            Infeasible::CannotAlign { cross_m } => {
+                write!(f, "cannot align: {cross_m:+.0} m off the centreline")
+            }
+            Infeasible::EnvelopeViolated { what } => write!(f, "envelope violated: {what}"),
+            Infeasible::MarginTooSmall { margin_m, min_m } => {
+                write!(
+                    f,
+                    "arrival margin {margin_m:.0} m below the minimum {min_m:.0} m"
+                )
+            }
+            Infeasible::Timeout { after_s } => write!(f, "still airborne after {after_s:.0} s"),
+        }
+    }
+}
+
+/// Judges a flight: `None` when it landed on the runway within the envelope.
+pub fn judge(setup: &Setup, flight: &Flight, runway: &Runway) -> Option<Infeasible> {
+    let Some(td) = flight.touchdown else {
+        return Some(Infeasible::Timeout {
+            after_s: flight.end_t_s - flight.track.first().map_or(0.0, |p| p.t_s),
+        });
+    };
+    let min_v = setup.min_airspeed_frac_of_stall * setup.glider.stall_speed_mps;
+    if flight.min_airspeed_mps < min_v - 1e-6 {
+        return Some(Infeasible::EnvelopeViolated {
+            what: format!(
+                "airspeed {:.1} m/s below {:.1} m/s",
+                flight.min_airspeed_mps, min_v
+            ),
+        });
+    }
+    if flight.max_bank_rad > setup.glider.bank_max_rad + 1e-6 {
+        return Some(Infeasible::EnvelopeViolated {
+            what: format!("bank {:.1}°", flight.max_bank_rad.to_degrees()),
+        });
+    }
+    if td.along_m < 0.0 {
+        return Some(Infeasible::LandsShort { by_m: -td.along_m });
+    }
+    if td.along_m > runway.length_m {
+        return Some(Infeasible::OvershootsRunway {
+            by_m: td.along_m - runway.length_m,
+        });
+    }
+    if td.cross_m.abs() > runway.width_m / 2.0 {
+        return Some(Infeasible::CannotAlign {
+            cross_m: td.cross_m,
+        });
+    }
+    if let Some(m) = flight.margin_m {
+        if m < setup.arrival_margin_min_m {
+            return Some(Infeasible::MarginTooSmall {
+                margin_m: m,
+                min_m: setup.arrival_margin_min_m,
+            });
+        }
+    }
+    None
+}
+
+/// A site to evaluate: its runway and ranking cost.
+#[derive(Debug, Clone)]
+pub struct Candidate {
+    pub name: String,
+    pub runway: Runway,
+    pub cost_s: f64,
+}
+
+/// The planner's verdict on one site.
+#[derive(Debug, Clone, Serialize)]
+pub struct SiteEvaluation {
+    pub site: String,
+    pub feasible: bool,
+    pub reason: Option<String>,
+    pub infeasible: Option<Infeasible>,
+    /// Predicted time from the start state to touchdown, s.
+    pub landing_time_s: Option<f64>,
+    pub arrival_margin_m: Option<f64>,
+    pub touchdown: Option<Touchdown>,
+    /// Fraction of the wind samples around the estimate that also land.
+    pub wind_success_frac: Option<f64>,
+    pub compute_time_s: f64,
+    #[serde(skip)]
+    pub flight: Flight,
+}
+
+/// The ranked result.
+#[derive(Debug, Clone, Serialize)]
+pub struct Plan {
+    pub evaluations: Vec<SiteEvaluation>,
+    /// Index into `evaluations` of the chosen site.
+    pub chosen: Option<usize>,
+    pub compute_time_s: f64,
+}
+
+impl Plan {
+    pub fn chosen(&self) -> Option<&SiteEvaluation> {
+        self.chosen.map(|i| &self.evaluations[i])
+    }
+}
+
+/// The steady wind of the planner, at every height.
+fn steady(wind: [f64; 2]) -> impl FnMut(f64, f64, f64) -> WindSample {
+    move |_, _, _| WindSample {
+        ne_mps: wind,
+        up_mps: 0.0,
+    }
+}
+
+/// Evaluates one site from `start` in the steady `wind` (north/east, m/s).
+pub fn evaluate(
+    setup: &Setup,
+    start: &GliderState,
+    wind: [f64; 2],
+    c: &Candidate,
+) -> SiteEvaluation {
+    let t0 = Instant::now();
+    let t_max = start.t_s + setup.max_glide_time_s;
+    let flight = fly(
+        setup,
+        start,
+        c.runway,
+        &mut |_| wind,
+        &mut steady(wind),
+        t_max,
+        setup.record_every_s,
+    );
+    let verdict = judge(setup, &flight, &c.runway);
+    let wind_success_frac = (setup.wind_samples > 1).then(|| {
+        let ok = wind_samples(wind, setup.wind_samples)
+            .filter(|w| {
+                let f = fly(
+                    setup,
+                    start,
+                    c.runway,
+                    &mut |_| *w,
+                    &mut steady(*w),
+                    t_max,
+                    f64::INFINITY,
+                );
+                judge(setup, &f, &c.runway).is_none()
+            })
+            .count();
+        ok as f64 / setup.wind_samples as f64
+    });
+    SiteEvaluation {
+        site: c.name.clone(),
+        feasible: verdict.is_none(),
+        reason: verdict.as_ref().map(ToString::to_string),
+        infeasible: verdict,
+        landing_time_s: flight.touchdown.map(|t| t.t_s - start.t_s),
+        arrival_margin_m: flight.margin_m,
+        touchdown: flight.touchdown,
+        wind_success_frac,
+        compute_time_s: t0.elapsed().as_secs_f64(),
+        flight,
+    }
+}
+
+/// Deterministic wind samples around `wind`: speed ±30 % and direction
+/// ±30° on a low-discrepancy pattern, plus at least 2 m/s of spread for a
+/// calm estimate (an estimator's error does not vanish in calm air).
+pub fn wind_samples(wind: [f64; 2], k: u32) -> impl Iterator<Item = [f64; 2]> {
+    let speed = wind[0].hypot(wind[1]);
+    let to = wind[1].atan2(wind[0]);
+    (0..k).map(move |i| {
+        // Golden-ratio sequence for the direction, van der Corput for speed.
+        let a = (i as f64 * 0.618_033_988_75).fract() * 2.0 - 1.0;
+        let mut b = 0.0;
+        let (mut n, mut f) = (i + 1, 0.5);
+        while n > 0 {
+            b += f * f64::from(n & 1);
+            n >>= 1;
+            f *= 0.5;
+        }
+        let b = 2.0 * b - 1.0;
+        let sp = (speed * (1.0 + 0.3 * b) + 2.0 * b.abs()).max(0.0);
+        let dir = to + a * 30f64.to_radians();
+        [sp * dir.cos(), sp * dir.sin()]
+    })
+}
+
+/// Evaluates every site in parallel and ranks the feasible ones.
+pub fn plan(setup: &Setup, start: &GliderState, wind: [f64; 2], candidates: &[Candidate]) -> Plan {
+    let t0 = Instant::now();
+    let evaluations: Vec<SiteEvaluation> = candidates
+        .par_iter()
+        .map(|c| evaluate(setup, start, wind, c))
+        .collect();
+    let score = |i: usize| -> f64 {
+        let e = &evaluations[i];
+        match setup.selection {
+            SiteSelection::ShortestTime => {
+                e.landing_time_s.unwrap_or(f64::INFINITY) + candidates[i].cost_s
+            }
+            // Larger margin first; the cost turns seconds into metres at the glide's sink rate.
+            SiteSelection::LargestMargin => {
+                -e.arrival_margin_m.unwrap_or(f64::NEG_INFINITY) + candidates[i].cost_s * 4.0
+            }
+        }
+    };
+    let chosen = (0..evaluations.len())
+        .filter(|&i| evaluations[i].feasible)
+        .min_by(|&a, &b| score(a).total_cmp(&score(b)));
+    Plan {
+        evaluations,
+        chosen,
+        compute_time_s: t0.elapsed().as_secs_f64(),
+    }
+}
+
+/// The ground points reachable from `start` in the steady `wind`: for each of
+/// `rays` courses, turn onto it and glide straight at the speed to fly until
+/// the ground (`ground_height_m`). A polygon, (north, east), for display.
+pub fn footprint(
+    setup: &Setup,
+    start: &GliderState,
+    wind: [f64; 2],
+    ground_height_m: f64,
+    rays: usize,
+) -> Vec<[f64; 2]> {
+    let glider = &setup.glider;
+    let dt = (setup.step_s * 5.0).min(1.0);
+    (0..rays.max(3))
+        .into_par_iter()
+        .map(|i| {
+            let course = wrap_pi(i as f64 * 2.0 * std::f64::consts::PI / rays.max(3) as f64);
+            let mut s = *start;
+            let mut follower = PathFollower::new(setup.control);
+            let wind_v = Vector2::new(wind[0], wind[1]);
+            let headwind = -wind_v.dot(&Vector2::new(course.cos(), course.sin()));
+            let v_sp =
+                (glider.best_glide_mps + 0.5 * headwind.max(0.0)).min(1.3 * glider.best_glide_mps);
+            let t_max = s.t_s + setup.max_glide_time_s;
+            while s.height_m > ground_height_m && s.t_s < t_max {
+                let g = crate::guidance::GuidanceOutput {
+                    phase: Phase::Cruise,
+                    course_sp_rad: course,
+                    airspeed_sp_mps: v_sp,
+                    bank_ff_rad: 0.0,
+                    height_agl_m: s.height_m - ground_height_m,
+                    distance_to_go_m: 0.0,
+                    flags: Default::default(),
+                };
+                let t = follower.update(&g, s.course_rad(), s.airspeed_mps, dt);
+                let input = ModelInput {
+                    bank_sp_rad: t.roll_sp_rad,
+                    airspeed_sp_mps: t.airspeed_sp_mps,
+                    flare_climb_mps: None,
+                };
+                model::step(glider, &mut s, &input, wind, 0.0, dt);
+            }
+            [s.north_m, s.east_m]
+        })
+        .collect()
+}

@@ -1,0 +1,84 @@
+//! Everything the planner and the path follower need, assembled once from the
+//! daemon parameters and the aircraft profile (the engine-out model D_j).
+
+use crate::control::ControlConfig;
+use crate::guidance::GuidanceConfig;
+use crate::model::GliderParams;
+use crate::params::daemon::SiteSelection;
+use crate::params::{AircraftProfile, DaemonParams};
+
+/// Airspeed after the failure must stay above this multiple of the stall
+/// speed for a landing to count (the validation criterion of the project).
+pub const MIN_AIRSPEED_OVER_STALL: f64 = 1.1;
+
+#[derive(Debug, Clone)]
+pub struct Setup {
+    pub glider: GliderParams,
+    pub guidance: GuidanceConfig,
+    pub control: ControlConfig,
+    pub step_s: f64,
+    pub max_glide_time_s: f64,
+    pub arrival_margin_min_m: f64,
+    pub selection: SiteSelection,
+    pub wind_samples: u32,
+    /// Track decimation for reports and plots, s.
+    pub record_every_s: f64,
+    pub min_airspeed_frac_of_stall: f64,
+}
+
+impl Setup {
+    /// The engine-out setup. The envelope is the tighter of the daemon's and
+    /// the profile's; the airspeed floor is the higher of the profile's
+    /// minimum controllable airspeed and the daemon's multiple of stall.
+    pub fn engine_out(p: &DaemonParams, profile: &AircraftProfile, origin_alt_msl_m: f64) -> Self {
+        let bank_max_rad = p
+            .envelope
+            .bank_max_deg
+            .min(profile.envelope.bank_max_deg)
+            .to_radians();
+        let mut glider = GliderParams::engine_out(profile, bank_max_rad, origin_alt_msl_m);
+        glider.min_airspeed_mps = glider
+            .min_airspeed_mps
+            .max(p.envelope.min_airspeed_over_stall_frac * profile.engine_out.stall_speed_mps);
+        glider.touchdown_airspeed_mps = glider.touchdown_airspeed_mps.max(glider.min_airspeed_mps);
+        let pitch_min_rad = p
+            .envelope
+            .pitch_min_deg
+            .max(profile.envelope.pitch_min_deg)
+            .to_radians();
+        let pitch_max_rad = p
+            .envelope
+            .pitch_max_deg
+            .min(profile.envelope.pitch_max_deg)
+            .to_radians();
+        Self {
+            guidance: GuidanceConfig {
+                lookahead_m: p.guidance.lookahead_m,
+                loiter_lead_rad: p.guidance.loiter_lead_angle_deg.to_radians(),
+                hysteresis_m: p.guidance.phase_hysteresis_m,
+                final_length_turn_radii: p.guidance.final_length_turn_radii,
+                touchdown_frac: p.guidance.touchdown_frac,
+            },
+            control: ControlConfig {
+                course_kp: p.control.course_kp_rad_per_rad,
+                course_ki: p.control.course_ki_rad_per_rad_s,
+                speed_kp: p.control.speed_kp_rad_per_mps,
+                speed_ki: p.control.speed_ki_rad_per_mps_s,
+                alpha: p.control.antiwindup_alpha,
+                bank_max_rad: glider.bank_max_rad,
+                pitch_min_rad,
+                pitch_max_rad,
+                glide_pitch_rad: profile.engine_out.best_glide_pitch_deg.to_radians(),
+                flare_pitch_rad: profile.flare.flare_pitch_deg.to_radians(),
+            },
+            glider,
+            step_s: p.planner.step_s,
+            max_glide_time_s: p.planner.max_glide_time_s,
+            arrival_margin_min_m: p.planner.arrival_margin_min_m,
+            selection: p.planner.selection,
+            wind_samples: p.planner.wind_samples,
+            record_every_s: 1.0,
+            min_airspeed_frac_of_stall: MIN_AIRSPEED_OVER_STALL,
+        }
+    }
+}
