@@ -374,6 +374,18 @@ impl Guidance {
             g.runway.height_m
         };
         let agl = h - g.runway.height_m;
+        // Energy height: speed above best glide is height the glider can still
+        // trade ((V² − V*²)/2g in true airspeed); it counts for the decisions.
+        let v_now = glider.tas(
+            if s.airspeed_mps.is_finite() {
+                s.airspeed_mps
+            } else {
+                glider.best_glide_mps
+            },
+            h,
+        );
+        let v_best = glider.tas(glider.best_glide_mps, h);
+        let h_energy = h + ((v_now * v_now - v_best * v_best) / (2.0 * G_MPS2)).clamp(-50.0, 500.0);
         let hyst = self.cfg.hysteresis_m;
         let dir = g.runway.dir();
         let to_start = g.approach_start_ne_m - p;
@@ -393,9 +405,9 @@ impl Guidance {
         }
         if self.phase == Phase::Cruise {
             let near_circle = (p - g.loiter_center_ne_m).norm() <= g.loiter_radius_m + hyst;
-            if h <= need_direct + hyst {
+            if h_energy <= need_direct + hyst {
                 // Too low for a pattern: straight for the final.
-                self.margin_m.get_or_insert(h - need_direct);
+                self.margin_m.get_or_insert(h_energy - need_direct);
                 self.start_direct_final(p);
             } else if near_circle {
                 self.margin_m

@@ -1,1 +1,242 @@
+//! Guidance laws and the phase machine, given / when / then.
 
+use super::*;
+use crate::params::AircraftProfile;
+
+fn glider() -> GliderParams {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("params/aircraft/cessna172.toml");
+    let profile = AircraftProfile::load(&path).expect("profile");
+    GliderParams::engine_out(&profile, 30f64.to_radians(), 0.0)
+}
+
+fn cfg() -> GuidanceConfig {
+    GuidanceConfig {
+        lookahead_m: 250.0,
+        loiter_lead_rad: 30f64.to_radians(),
+        hysteresis_m: 10.0,
+        final_length_turn_radii: 5.0,
+        touchdown_frac: 0.25,
+    }
+}
+
+/// A northbound runway at the origin, 1200 m × 30 m, 100 m up.
+fn runway() -> Runway {
+    Runway {
+        threshold_ne_m: Vector2::new(0.0, 0.0),
+        height_m: 100.0,
+        heading_rad: 0.0,
+        length_m: 1200.0,
+        width_m: 30.0,
+    }
+}
+
+fn at(n: f64, e: f64, h: f64, heading_rad: f64) -> GliderState {
+    GliderState {
+        t_s: 0.0,
+        north_m: n,
+        east_m: e,
+        height_m: h,
+        heading_rad,
+        bank_rad: 0.0,
+        airspeed_mps: 35.0,
+        climb_mps: 0.0,
+        vel_ne_mps: [35.0 * heading_rad.cos(), 35.0 * heading_rad.sin()],
+    }
+}
+
+#[test]
+fn cutoff_height_is_higher_in_a_headwind_and_lower_in_a_tailwind() {
+    // Given the same runway and aircraft, when the wind on the final changes,
+    // then z_a follows the ground speed along the final.
+    let g = glider();
+    let from = at(-10_000.0, 3000.0, 2000.0, 0.0);
+    let calm = LandingGeometry::new(runway(), &from, [0.0, 0.0], &g, &cfg());
+    let head = LandingGeometry::new(runway(), &from, [-10.0, 0.0], &g, &cfg());
+    let tail = LandingGeometry::new(runway(), &from, [10.0, 0.0], &g, &cfg());
+    // The same wind speed gives the same circle either way, so the whole
+    // difference is the final's: L₀ (k_head − k_tail).
+    assert_eq!(head.loiter_radius_m, tail.loiter_radius_m);
+    let diff = head.cutoff_height_m - tail.cutoff_height_m;
+    let expected_diff = head.final_length_m * (head.final_slope - tail.final_slope);
+    assert!(diff > 50.0, "headwind needs more height: {diff}");
+    assert!((diff - expected_diff).abs() < 1e-9);
+    // In calm air: the final and the half turn, from the polar.
+    let expected_calm = 100.0
+        + calm.final_length_m * calm.final_slope
+        + std::f64::consts::PI * calm.loiter_radius_m * calm.loiter_slope;
+    assert!((calm.cutoff_height_m - expected_calm).abs() < 1e-9);
+    // The final's slope is sink over ground speed: in still air the polar's 1/(L/D).
+    let v_tas = g.tas(g.best_glide_mps, 100.0);
+    let expected = g.sink_tas_mps(g.best_glide_mps, 0.0, 100.0) / v_tas;
+    assert!((calm.final_slope - expected).abs() < 1e-12);
+    let expected_head = g.sink_tas_mps(g.best_glide_mps, 0.0, 100.0) / (v_tas - 10.0);
+    assert!((head.final_slope - expected_head).abs() < 1e-12);
+}
+
+#[test]
+fn the_circle_is_tangent_to_the_final_on_the_aircraft_side() {
+    let g = glider();
+    // From the east (right of a northbound final): clockwise circle on the right.
+    let east = LandingGeometry::new(
+        runway(),
+        &at(-5000.0, 4000.0, 1500.0, 0.0),
+        [0.0, 0.0],
+        &g,
+        &cfg(),
+    );
+    assert_eq!(east.turn_sign, 1.0);
+    assert!(east.loiter_center_ne_m.y > 0.0);
+    let west = LandingGeometry::new(
+        runway(),
+        &at(-5000.0, -4000.0, 1500.0, 0.0),
+        [0.0, 0.0],
+        &g,
+        &cfg(),
+    );
+    assert_eq!(west.turn_sign, -1.0);
+    for geo in [east, west] {
+        // U is on the circle, the radius there is perpendicular to the final.
+        let r = geo.approach_start_ne_m - geo.loiter_center_ne_m;
+        assert!((r.norm() - geo.loiter_radius_m).abs() < 1e-9);
+        assert!(r.dot(&geo.runway.dir()).abs() < 1e-9);
+        // And U is L₀ before the aim point on the centreline.
+        let (_, cross) = geo.runway.along_cross(geo.approach_start_ne_m);
+        assert!(cross.abs() < 1e-9);
+        assert!(
+            ((geo.aim_ne_m - geo.approach_start_ne_m).norm() - geo.final_length_m).abs() < 1e-9
+        );
+    }
+}
+
+#[test]
+fn a_high_start_far_away_cruises_then_loiters() {
+    let g = glider();
+    let start = at(-8000.0, 3000.0, 2500.0, 0.0);
+    let geo = LandingGeometry::new(runway(), &start, [0.0, 0.0], &g, &cfg());
+    let mut gd = Guidance::new(geo, &start, cfg());
+    assert_eq!(gd.update(&start, [0.0, 0.0], &g).phase, Phase::Cruise);
+    // Arriving at the circle with plenty of height: loiter.
+    let near = at(
+        geo.loiter_center_ne_m.x - geo.loiter_radius_m,
+        geo.loiter_center_ne_m.y,
+        2000.0,
+        0.0,
+    );
+    let out = gd.update(&near, [0.0, 0.0], &g);
+    assert_eq!(out.phase, Phase::Loiter);
+    assert!(out.bank_ff_rad > 0.0, "clockwise loiter banks right");
+    assert!(gd.margin_m().unwrap() > 1000.0);
+}
+
+#[test]
+fn a_low_start_skips_the_loiter() {
+    let g = glider();
+    // 3 km out, only 350 m up: no pattern, straight for the final.
+    let start = at(-3000.0, 2000.0, 450.0, 0.0);
+    let geo = LandingGeometry::new(runway(), &start, [0.0, 0.0], &g, &cfg());
+    let mut gd = Guidance::new(geo, &start, cfg());
+    let out = gd.update(&start, [0.0, 0.0], &g);
+    assert_eq!(out.phase, Phase::Approach);
+    assert!(matches!(gd.leg(), Leg::Intercept { .. }));
+    assert!(
+        gd.margin_m().unwrap() < 0.0,
+        "short of energy: negative margin"
+    );
+}
+
+#[test]
+fn the_spiral_ends_at_the_downwind_point_with_a_stretch_for_the_surplus() {
+    let g = glider();
+    let start = at(-8000.0, 3000.0, 2500.0, 0.0);
+    let geo = LandingGeometry::new(runway(), &start, [0.0, 0.0], &g, &cfg());
+    let mut gd = Guidance::new(geo, &start, cfg());
+    let near = at(
+        geo.loiter_center_ne_m.x - geo.loiter_radius_m,
+        geo.loiter_center_ne_m.y,
+        2000.0,
+        0.0,
+    );
+    gd.update(&near, [0.0, 0.0], &g);
+    // Given the aircraft at U' heading south with 100 m above z_a.
+    let surplus = 100.0;
+    let u2 = geo.downwind_start_ne_m;
+    let s = at(
+        u2.x,
+        u2.y,
+        geo.cutoff_height_m + surplus,
+        std::f64::consts::PI,
+    );
+    let out = gd.update(&s, [0.0, 0.0], &g);
+    // Then the pattern starts with a downwind leg that flies the surplus off.
+    assert_eq!(out.phase, Phase::Approach);
+    match gd.leg() {
+        Leg::Downwind { length_m } => {
+            let expected = surplus / (geo.final_slope + geo.downwind_slope);
+            assert!(
+                (length_m - expected).abs() < 1e-9,
+                "{length_m} vs {expected}"
+            );
+        }
+        other => panic!("expected downwind, got {other:?}"),
+    }
+    // And with more than a lap of surplus it keeps circling instead.
+    let mut gd2 = Guidance::new(geo, &start, cfg());
+    gd2.update(&near, [0.0, 0.0], &g);
+    let high = at(
+        u2.x,
+        u2.y,
+        geo.cutoff_height_m + geo.lap_loss_m() + 50.0,
+        std::f64::consts::PI,
+    );
+    assert_eq!(gd2.update(&high, [0.0, 0.0], &g).phase, Phase::Loiter);
+}
+
+#[test]
+fn flare_below_the_flare_height_and_phases_never_go_back() {
+    let g = glider();
+    let start = at(-2500.0, 0.0, 100.0 + 200.0, 0.0);
+    let geo = LandingGeometry::new(runway(), &start, [0.0, 0.0], &g, &cfg());
+    let mut gd = Guidance::new(geo, &start, cfg());
+    assert_eq!(gd.update(&start, [0.0, 0.0], &g).phase, Phase::Approach);
+    let low = at(-100.0, 0.0, 100.0 + g.flare_height_m - 0.5, 0.0);
+    let out = gd.update(&low, [0.0, 0.0], &g);
+    assert_eq!(out.phase, Phase::Flare);
+    assert_eq!(
+        out.airspeed_sp_mps,
+        g.touchdown_airspeed_mps.max(g.min_airspeed_mps)
+    );
+    // A gust that lifts it back above the flare height, or a position far
+    // away and high, never brings an earlier phase back.
+    for s in [
+        at(-100.0, 0.0, 100.0 + 50.0, 0.0),
+        at(-9000.0, 4000.0, 3000.0, 1.0),
+    ] {
+        assert_eq!(gd.update(&s, [0.0, 0.0], &g).phase, Phase::Flare);
+    }
+}
+
+#[test]
+fn degenerate_inputs_give_finite_outputs() {
+    let g = glider();
+    let start = at(0.0, 0.0, 500.0, 0.0);
+    let geo = LandingGeometry::new(runway(), &start, [0.0, 0.0], &g, &cfg());
+    let mut gd = Guidance::new(geo, &start, cfg());
+    for s in [
+        at(f64::NAN, 0.0, 500.0, 0.0),
+        at(0.0, 0.0, f64::NAN, 0.0),
+        at(
+            geo.loiter_center_ne_m.x,
+            geo.loiter_center_ne_m.y,
+            2000.0,
+            0.0,
+        ),
+    ] {
+        let out = gd.update(&s, [f64::NAN, 3.0], &g);
+        assert!(
+            out.course_sp_rad.is_finite()
+                && out.airspeed_sp_mps.is_finite()
+                && out.bank_ff_rad.is_finite()
+        );
+    }
+}

@@ -1,0 +1,154 @@
+//! The planner and the closed loop on the paper's scenarios and on our own.
+
+mod common;
+
+use masc::params::{AircraftProfile, Scenario};
+use masc::planner::{Infeasible, Setup};
+use masc::report::Outcome;
+
+fn setup_for(scenario: &Scenario) -> (Setup, AircraftProfile) {
+    let p = common::params();
+    let profile = AircraftProfile::load(
+        &p.base_dir()
+            .join("aircraft")
+            .join(format!("{}.toml", scenario.aircraft)),
+    )
+    .unwrap();
+    (
+        Setup::engine_out(&p, &profile, scenario.origin.alt_m),
+        profile,
+    )
+}
+
+fn scenario(name: &str) -> Scenario {
+    Scenario::load(&common::root().join("params/scenarios").join(name)).unwrap()
+}
+
+#[test]
+fn paper_table_3_sites_one_and_two_reachable_three_and_four_not() {
+    let sc = scenario("paper-t3-sites.toml");
+    let (setup, _) = setup_for(&sc);
+    let (_, plan) = masc::sim::plan_scenario(&setup, &sc);
+    let by = |n: &str| plan.evaluations.iter().find(|e| e.site == n).unwrap();
+    assert!(by("site1").feasible, "{:?}", by("site1").reason);
+    assert!(by("site2").feasible, "{:?}", by("site2").reason);
+    assert!(matches!(
+        by("site3").infeasible,
+        Some(Infeasible::LandsShort { .. })
+    ));
+    // Site 4 is ~26 km from 2765 m of height: L/D 9.4 reaches 26.0 km in still
+    // air before any turn to line up, so this profile lands short of it.
+    assert!(
+        matches!(by("site4").infeasible, Some(Infeasible::LandsShort { .. })),
+        "{:?}",
+        by("site4").reason
+    );
+    // Both reachable sites take 10–11 minutes, dominated by the height to lose.
+    for s in ["site1", "site2"] {
+        let t = by(s).landing_time_s.unwrap();
+        assert!((600.0..700.0).contains(&t), "{s}: {t} s");
+    }
+    let chosen = plan.chosen().unwrap();
+    assert_eq!(
+        chosen.site, "site2",
+        "site2's spiral descends faster than site1's cruise: shortest time"
+    );
+}
+
+#[test]
+fn site_four_follows_the_glide_ratio() {
+    // Given a better glider (L/D 11.5 instead of 9.4), then site 4 is reachable:
+    // the verdict comes from the profile, not from the site.
+    let sc = scenario("paper-t3-sites.toml");
+    let (mut setup, _) = setup_for(&sc);
+    let better = masc::model::Polar::new(35.0, 11.5, &[], &[]);
+    setup.glider.polar = better;
+    let (_, plan) = masc::sim::plan_scenario(&setup, &sc);
+    let site4 = plan.evaluations.iter().find(|e| e.site == "site4").unwrap();
+    assert!(site4.feasible, "{:?}", site4.reason);
+}
+
+#[test]
+fn sim_lands_every_scenario_on_its_site_within_the_criteria() {
+    let dir = common::root().join("params/scenarios");
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.sort();
+    assert!(files.len() >= 11);
+    for f in files {
+        let sc = Scenario::load(&f).unwrap();
+        let (setup, profile) = setup_for(&sc);
+        let run = masc::sim::simulate(&setup, &sc, &profile);
+        let r = &run.report;
+        let chosen = run.plan.chosen().map(|e| e.site.clone());
+        assert_eq!(r.outcome, Outcome::Landed, "{}: {r:?}", sc.name);
+        assert_eq!(r.site, chosen, "{}: landed where it planned", sc.name);
+        let site = sc
+            .sites()
+            .into_iter()
+            .find(|s| Some(&s.name) == r.site.as_ref())
+            .unwrap();
+        let td = r.touchdown.unwrap();
+        assert!(
+            td.along_m >= 0.0 && td.along_m <= site.length_m / 2.0,
+            "{}: first half: {td:?}",
+            sc.name
+        );
+        assert!(
+            td.cross_m.abs() <= site.width_m / 4.0,
+            "{}: centreline: {td:?}",
+            sc.name
+        );
+        assert!(
+            td.heading_err_deg.abs() <= 5.0,
+            "{}: heading: {td:?}",
+            sc.name
+        );
+        assert!(td.sink_mps <= 2.5, "{}: sink: {td:?}", sc.name);
+        assert!(
+            r.max_bank_deg <= 30.0 + 1e-6,
+            "{}: bank {}",
+            sc.name,
+            r.max_bank_deg
+        );
+        assert!(
+            r.min_airspeed_mps >= 1.1 * profile.engine_out.stall_speed_mps,
+            "{}: airspeed",
+            sc.name
+        );
+    }
+}
+
+#[test]
+fn the_footprint_surrounds_the_start_and_stretches_downwind() {
+    let sc = scenario("paper-t1-trial1.toml");
+    let (setup, _) = setup_for(&sc);
+    let mut start = masc::sim::state_at_failure(&sc, &masc::model::weather::WindField::calm());
+    start.airspeed_mps = setup.glider.best_glide_mps;
+    let calm = masc::planner::footprint(&setup, &start, [0.0, 0.0], 140.0, 36);
+    let windy = masc::planner::footprint(&setup, &start, [0.0, 10.0], 140.0, 36);
+    assert_eq!(calm.len(), 36);
+    let reach = |pts: &[[f64; 2]]| {
+        pts.iter()
+            .map(|p| (p[0] - start.north_m).hypot(p[1] - start.east_m))
+            .collect::<Vec<_>>()
+    };
+    let r = reach(&calm);
+    let mean = r.iter().sum::<f64>() / r.len() as f64;
+    // 2860 m of height at L/D ≈ 9.4 (true airspeed, so the same in metres): ~26 km.
+    assert!((22_000.0..28_000.0).contains(&mean), "mean reach {mean}");
+    let east_reach = windy
+        .iter()
+        .map(|p| p[1] - start.east_m)
+        .fold(f64::MIN, f64::max);
+    let west_reach = windy
+        .iter()
+        .map(|p| start.east_m - p[1])
+        .fold(f64::MIN, f64::max);
+    assert!(
+        east_reach > west_reach + 5_000.0,
+        "a 10 m/s wind to the east stretches it east"
+    );
+}
