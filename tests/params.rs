@@ -242,7 +242,7 @@ fn broken_aircraft_profiles_name_the_key() {
     let good = shipped("aircraft/cessna172.toml");
     for (from, to, key) in [
         (
-            "glide_ratio = 9.0",
+            "glide_ratio = 9.4",
             "glide_ratio = 1.0",
             "engine_out.glide_ratio",
         ),

@@ -152,3 +152,21 @@ fn the_footprint_surrounds_the_start_and_stretches_downwind() {
         "a 10 m/s wind to the east stretches it east"
     );
 }
+
+#[test]
+fn the_planner_step_converges() {
+    // Given the same site flown at the planner's step (0.1 s, coarse 0.4 s
+    // high up) and at a quarter of it, then the predictions agree.
+    let sc = scenario("paper-t1-trial1.toml");
+    let (coarse, _) = setup_for(&sc);
+    let mut fine = coarse.clone();
+    fine.step_s = coarse.step_s / 4.0;
+    let (_, a) = masc::sim::plan_scenario(&coarse, &sc);
+    let (_, b) = masc::sim::plan_scenario(&fine, &sc);
+    let (a, b) = (&a.evaluations[0], &b.evaluations[0]);
+    let (ta, tb) = (a.landing_time_s.unwrap(), b.landing_time_s.unwrap());
+    assert!((ta - tb).abs() / tb < 0.01, "landing time {ta} vs {tb}");
+    let (da, db) = (a.touchdown.unwrap(), b.touchdown.unwrap());
+    assert!((da.along_m - db.along_m).abs() < 40.0, "touchdown {} vs {}", da.along_m, db.along_m);
+    assert!((da.cross_m - db.cross_m).abs() < 5.0);
+}

@@ -20,10 +20,10 @@ mod tests {
     #[test]
     fn isa_reference_values() {
         assert!((density_ratio(0.0) - 1.0).abs() < 1e-12);
-        // ISA tables: σ = 0.7385 at 3000 m, 0.5337 at 6000 m.
-        assert!((density_ratio(3000.0) - 0.7385).abs() < 5e-4);
-        assert!((density_ratio(6000.0) - 0.5377).abs() < 5e-3);
-        assert!((tas_from_eas(35.0, 3000.0) - 40.73).abs() < 0.05);
+        // ISA tables: ρ = 0.9091 kg/m³ at 3000 m, 0.6601 at 6000 m (ρ0 1.225).
+        assert!((density_ratio(3000.0) - 0.7421).abs() < 5e-4);
+        assert!((density_ratio(6000.0) - 0.5389).abs() < 5e-4);
+        assert!((tas_from_eas(35.0, 3000.0) - 40.63).abs() < 0.05);
         assert!(density_ratio(f64::NAN).is_nan() || density_ratio(f64::NAN) > 0.0);
     }
 }

@@ -126,17 +126,44 @@ impl GliderParams {
         }
     }
 
+    /// True over equivalent airspeed, √(ρ0/ρ), at local height `height_m`.
+    pub fn tas_factor(&self, height_m: f64) -> f64 {
+        1.0 / atmosphere::density_ratio(self.origin_alt_msl_m + height_m).sqrt()
+    }
+
     /// True airspeed for an equivalent airspeed at local height `height_m`.
     pub fn tas(&self, v_eas: f64, height_m: f64) -> f64 {
-        atmosphere::tas_from_eas(v_eas, self.origin_alt_msl_m + height_m)
+        v_eas * self.tas_factor(height_m)
+    }
+
+    /// Equivalent sink rate at `v_eas` and bank `bank_rad`: the polar raised
+    /// by the load factor, n^1.5 with n = 1/cos φ.
+    pub fn sink_eas_mps(&self, v_eas: f64, bank_rad: f64) -> f64 {
+        let n = 1.0 / bank_rad.cos().abs().max(0.2);
+        self.polar.sink_mps(v_eas) * n * n.sqrt()
     }
 
     /// True sink rate at `v_eas`, bank `bank_rad`, height `height_m`.
     pub fn sink_tas_mps(&self, v_eas: f64, bank_rad: f64, height_m: f64) -> f64 {
-        let n = 1.0 / bank_rad.cos().abs().max(0.2);
-        let sink_eas = self.polar.sink_mps(v_eas) * n.powf(1.5);
-        sink_eas * self.tas(1.0, height_m)
+        self.sink_eas_mps(v_eas, bank_rad) * self.tas_factor(height_m)
     }
+
+    /// The lag factors of one step of `dt_s`, computed once per step size.
+    pub fn factors(&self, dt_s: f64) -> StepFactors {
+        StepFactors {
+            dt_s,
+            roll_lag: 1.0 - (-dt_s / self.roll_time_constant_s).exp(),
+            airspeed_lag: 1.0 - (-dt_s / self.airspeed_time_constant_s).exp(),
+        }
+    }
+}
+
+/// Exact discretisation of the first-order lags for one step size.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepFactors {
+    pub dt_s: f64,
+    roll_lag: f64,
+    airspeed_lag: f64,
 }
 
 /// The glider's state.
@@ -190,43 +217,40 @@ pub struct ModelInput {
 
 /// Advances the glider by `dt_s` in the wind `wind_ne_mps` (air-mass
 /// velocity, north/east) with vertical air motion `wind_up_mps`.
-pub fn step(
-    p: &GliderParams,
-    s: &mut GliderState,
-    u: &ModelInput,
-    wind_ne_mps: [f64; 2],
-    wind_up_mps: f64,
-    dt_s: f64,
-) {
+pub fn step(p: &GliderParams, s: &mut GliderState, u: &ModelInput, wind_ne_mps: [f64; 2], wind_up_mps: f64, dt_s: f64) {
+    step_with(p, &p.factors(dt_s), s, u, wind_ne_mps, wind_up_mps);
+}
+
+/// [`step`] with the lag factors computed beforehand (the planner's loop).
+pub fn step_with(p: &GliderParams, f: &StepFactors, s: &mut GliderState, u: &ModelInput, wind_ne_mps: [f64; 2], wind_up_mps: f64) {
+    let dt_s = f.dt_s;
     // Bank: first-order lag towards the (clamped) target, rate limited.
     let bank_sp = u.bank_sp_rad.clamp(-p.bank_max_rad, p.bank_max_rad);
-    let lag = 1.0 - (-dt_s / p.roll_time_constant_s).exp();
-    let dbank = ((bank_sp - s.bank_rad) * lag)
-        .clamp(-p.roll_rate_max_radps * dt_s, p.roll_rate_max_radps * dt_s);
-    s.bank_rad += dbank;
+    let max_dbank = p.roll_rate_max_radps * dt_s;
+    s.bank_rad += ((bank_sp - s.bank_rad) * f.roll_lag).clamp(-max_dbank, max_dbank);
 
     // Airspeed: the autopilot's pitch loop, as a lag.
-    let v_sp = u
-        .airspeed_sp_mps
-        .clamp(p.stall_speed_mps, p.max_airspeed_mps);
-    let v_old = s.airspeed_mps;
-    let v_lag = 1.0 - (-dt_s / p.airspeed_time_constant_s).exp();
-    s.airspeed_mps += (v_sp - s.airspeed_mps) * v_lag;
+    let v_sp = u.airspeed_sp_mps.clamp(p.stall_speed_mps, p.max_airspeed_mps);
+    let v_old = s.airspeed_mps.max(1.0);
+    s.airspeed_mps += (v_sp - s.airspeed_mps) * f.airspeed_lag;
     let v = s.airspeed_mps.max(1.0);
 
-    let v_tas = p.tas(v, s.height_m);
-    let climb_air = if let Some(climb) = u.flare_climb_mps {
-        climb
-    } else {
-        // Energy: slowing down buys height (V·dV/g), speeding up costs it.
-        let dv_tas = p.tas(v, s.height_m) - p.tas(v_old.max(1.0), s.height_m);
-        -p.sink_tas_mps(v, s.bank_rad, s.height_m) - v_tas * dv_tas / (G_MPS2 * dt_s)
+    let k_tas = p.tas_factor(s.height_m);
+    let v_tas = v * k_tas;
+    let climb_air = match u.flare_climb_mps {
+        Some(climb) => climb,
+        None => {
+            // Energy: slowing down buys height (V·dV/g), speeding up costs it.
+            let dv_tas = (v - v_old) * k_tas;
+            -p.sink_eas_mps(v, s.bank_rad) * k_tas - v_tas * dv_tas / (G_MPS2 * dt_s)
+        }
     };
     // ψ̇ = g tan φ / V (coordinated turn).
     s.heading_rad = wrap_pi(s.heading_rad + G_MPS2 * s.bank_rad.tan() / v_tas * dt_s);
     let v_h = (v_tas * v_tas - climb_air * climb_air).max(0.0).sqrt();
-    let vn = v_h * s.heading_rad.cos() + wind_ne_mps[0];
-    let ve = v_h * s.heading_rad.sin() + wind_ne_mps[1];
+    let (sin_h, cos_h) = s.heading_rad.sin_cos();
+    let vn = v_h * cos_h + wind_ne_mps[0];
+    let ve = v_h * sin_h + wind_ne_mps[1];
     s.north_m += vn * dt_s;
     s.east_m += ve * dt_s;
     s.climb_mps = climb_air + wind_up_mps;
@@ -280,7 +304,10 @@ mod tests {
         assert!((p.sink_mps(34.2) - (3.63 + 0.5 * 0.09)).abs() < 1e-9);
         // Far outside the points the parabolic shape takes over, and sink grows.
         assert!(p.sink_mps(50.0) > p.sink_mps(36.0) * 1.5);
-        assert!(p.sink_mps(28.0) > p.sink_mps(33.4));
+        // Below best glide the sink still falls towards minimum sink (≈ 0.76 V*),
+        // but the glide ratio gets worse.
+        assert!(p.sink_mps(28.0) < p.sink_mps(33.4));
+        assert!(p.glide_ratio_at(28.0) < p.glide_ratio_at(35.0));
         let analytic = Polar::new(7.5, 7.3, &[], &[]);
         assert!(
             (analytic.glide_ratio_at(7.5) - 7.3).abs() < 1e-9,
@@ -307,8 +334,10 @@ mod tests {
             step(&p, &mut s, &u, [0.0, 0.0], 0.0, 0.1);
         }
         let ratio = s.north_m / (500.0 - s.height_m);
-        // At ~460 m density is 4 % lower: the ratio stays, the speeds rise.
-        assert!((ratio - 35.0 / 3.72).abs() < 0.05, "L/D {ratio}");
+        // Horizontal over vertical: √(V² − w²)/w. Density changes the speeds,
+        // not the ratio.
+        let expected = (35.0f64 * 35.0 - 3.72 * 3.72).sqrt() / 3.72;
+        assert!((ratio - expected).abs() < 0.01, "L/D {ratio} vs {expected}");
     }
 
     #[test]

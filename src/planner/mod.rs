@@ -19,6 +19,13 @@ use crate::params::daemon::SiteSelection;
 use crate::units::wrap_pi;
 pub use setup::Setup;
 
+/// The coarse step is this many fine steps...
+const COARSE_STEP_FACTOR: f64 = 4.0;
+/// ...but never longer than this, s.
+const COARSE_STEP_MAX_S: f64 = 0.5;
+/// Coarse steps only this far above the runway, m.
+const COARSE_ABOVE_AGL_M: f64 = 300.0;
+
 /// One point of a flown or predicted track.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct TrackPoint {
@@ -79,7 +86,11 @@ pub fn fly(
     record_every_s: f64,
 ) -> Flight {
     let glider = &setup.glider;
-    let dt = setup.step_s;
+    let fine = glider.factors(setup.step_s);
+    // Far above the runway in the cruise and the spiral nothing is decided
+    // within a second: a coarser step there costs no accuracy that matters
+    // (a test compares both) and makes the fast-time flight 3× cheaper.
+    let coarse = glider.factors((COARSE_STEP_FACTOR * setup.step_s).min(COARSE_STEP_MAX_S).max(setup.step_s));
     let mut s = *start;
     let w0 = wind_estimate(s.height_m);
     let geometry = LandingGeometry::new(runway, &s, w0, glider, &setup.guidance);
@@ -87,7 +98,7 @@ pub fn fly(
     let mut follower = PathFollower::new(setup.control);
     let mut flight = Flight {
         track: Vec::with_capacity(
-            ((t_max_s - s.t_s) / record_every_s.max(dt)).clamp(16.0, 20_000.0) as usize,
+            ((t_max_s - s.t_s) / record_every_s.max(fine.dt_s)).clamp(16.0, 20_000.0) as usize,
         ),
         touchdown: None,
         geometry,
@@ -100,19 +111,19 @@ pub fn fly(
         end_t_s: s.t_s,
     };
     let mut next_record = s.t_s;
-    let sink_td =
-        0.5_f64.min(0.5 * glider.sink_tas_mps(glider.best_glide_mps, 0.0, runway.height_m));
+    let glide_sink = glider.sink_tas_mps(glider.best_glide_mps, 0.0, runway.height_m);
+    let sink_td = 0.5_f64.min(0.5 * glide_sink);
     while s.t_s < t_max_s {
         let wind_est = wind_estimate(s.height_m);
         let g = guidance.update(&s, wind_est, glider);
         if g.phase != flight.phases.last().map_or(Phase::Cruise, |p| p.0) {
             flight.phases.push((g.phase, s.t_s));
         }
+        let f = if g.phase <= Phase::Loiter && g.height_agl_m > COARSE_ABOVE_AGL_M { &coarse } else { &fine };
+        let dt = f.dt_s;
         let target: AttitudeTarget = follower.update(&g, s.course_rad(), s.airspeed_mps, dt);
-        let flare = (g.phase == Phase::Flare).then(|| {
-            let glide_sink = glider.sink_tas_mps(glider.best_glide_mps, 0.0, runway.height_m);
-            flare_climb_mps(g.height_agl_m, glider.flare_height_m, glide_sink, sink_td)
-        });
+        let flare = (g.phase == Phase::Flare)
+            .then(|| flare_climb_mps(g.height_agl_m, glider.flare_height_m, glide_sink, sink_td));
         let input = ModelInput {
             bank_sp_rad: target.roll_sp_rad,
             airspeed_sp_mps: target.airspeed_sp_mps,
@@ -123,7 +134,7 @@ pub fn fly(
             flight.track.push(point(&s, g.phase));
             next_record += record_every_s;
         }
-        model::step(glider, &mut s, &input, w.ne_mps, w.up_mps, dt);
+        model::step_with(glider, f, &mut s, &input, w.ne_mps, w.up_mps);
         if s.height_m - runway.height_m > 10.0 {
             flight.min_airspeed_mps = flight.min_airspeed_mps.min(s.airspeed_mps);
         }
