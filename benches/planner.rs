@@ -15,7 +15,8 @@ use nalgebra::Vector2;
 
 fn setup(wind_samples: u32) -> Setup {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let p = DaemonParams::load_with_env(&root.join("params/masc.toml"), &[], std::iter::empty()).unwrap();
+    let p = DaemonParams::load_with_env(&root.join("params/masc.toml"), &[], std::iter::empty())
+        .unwrap();
     let profile = AircraftProfile::load(&p.aircraft_path()).unwrap();
     let mut s = Setup::engine_out(&p, &profile, 0.0);
     s.wind_samples = wind_samples;
@@ -79,15 +80,24 @@ fn benches(c: &mut Criterion) {
     let wind = [-6.0, -2.0];
     let f = planner::evaluate(&one, &s, wind, &site1());
     assert!(f.feasible, "the benchmark trajectory lands: {:?}", f.reason);
-    eprintln!("one trajectory: {:.0} s of flight", f.landing_time_s.unwrap_or(0.0));
-    c.bench_function("one_10_minute_trajectory", |b| b.iter(|| black_box(planner::evaluate(&one, &s, wind, &site1()))));
+    eprintln!(
+        "one trajectory: {:.0} s of flight",
+        f.landing_time_s.unwrap_or(0.0)
+    );
+    c.bench_function("one_10_minute_trajectory", |b| {
+        b.iter(|| black_box(planner::evaluate(&one, &s, wind, &site1())))
+    });
 
     let sites = hundred_sites();
     let mut g = c.benchmark_group("many");
     g.sample_size(10);
-    g.bench_function("100_sites", |b| b.iter(|| black_box(planner::plan(&one, &s, wind, &sites))));
+    g.bench_function("100_sites", |b| {
+        b.iter(|| black_box(planner::plan(&one, &s, wind, &sites)))
+    });
     let k32 = setup(32);
-    g.bench_function("100_sites_x_32_winds", |b| b.iter(|| black_box(planner::plan(&k32, &s, wind, &sites))));
+    g.bench_function("100_sites_x_32_winds", |b| {
+        b.iter(|| black_box(planner::plan(&k32, &s, wind, &sites)))
+    });
     g.finish();
 }
 

@@ -167,6 +167,105 @@ fn the_planner_step_converges() {
     let (ta, tb) = (a.landing_time_s.unwrap(), b.landing_time_s.unwrap());
     assert!((ta - tb).abs() / tb < 0.01, "landing time {ta} vs {tb}");
     let (da, db) = (a.touchdown.unwrap(), b.touchdown.unwrap());
-    assert!((da.along_m - db.along_m).abs() < 40.0, "touchdown {} vs {}", da.along_m, db.along_m);
+    assert!(
+        (da.along_m - db.along_m).abs() < 40.0,
+        "touchdown {} vs {}",
+        da.along_m,
+        db.along_m
+    );
     assert!((da.cross_m - db.cross_m).abs() < 5.0);
+}
+
+#[test]
+fn wind_samples_at_their_coarser_step_agree_with_the_planner_step() {
+    let mut agree = 0;
+    let mut total = 0;
+    for name in [
+        "paper-t3-sites.toml",
+        "paper-t1-trial2.toml",
+        "paper-t1-trial5.toml",
+        "paper-t2-weather1.toml",
+    ] {
+        let sc = scenario(name);
+        let (setup, _) = setup_for(&sc);
+        let mut sampler = setup.clone();
+        sampler.step_s *= masc::planner::SAMPLE_STEP_FACTOR;
+        let weather = masc::model::weather::WindField::new(
+            &sc.weather,
+            sc.initial.height_m,
+            sc.terrain.height_m,
+        );
+        let start = masc::sim::state_at_failure(&sc, &weather);
+        for c in masc::sim::candidates(&sc) {
+            for w in masc::planner::wind_samples(weather.mean_ne_mps(start.height_m), 16) {
+                let lands = |s: &Setup| {
+                    let f = masc::planner::fly(
+                        s,
+                        &start,
+                        c.runway,
+                        &mut |_| w,
+                        &mut |_, _, _| masc::model::weather::WindSample {
+                            ne_mps: w,
+                            up_mps: 0.0,
+                        },
+                        start.t_s + 1800.0,
+                        f64::INFINITY,
+                    );
+                    masc::planner::judge(s, &f, &c.runway).is_none()
+                };
+                total += 1;
+                if lands(&setup) == lands(&sampler) {
+                    agree += 1;
+                }
+            }
+        }
+    }
+    assert!(
+        agree as f64 >= 0.9 * total as f64,
+        "{agree} of {total} agree"
+    );
+}
+
+#[test]
+fn the_reach_bound_never_prunes_a_site_that_can_be_reached() {
+    let sc = scenario("paper-t1-trial1.toml");
+    let (setup, _) = setup_for(&sc);
+    let start = masc::sim::state_at_failure(&sc, &masc::model::weather::WindField::calm());
+    let mut pruned = 0;
+    for i in 0..60 {
+        let a = i as f64 * 2.399_963;
+        let r = 15_000.0 + 400.0 * i as f64;
+        let runway = masc::guidance::Runway {
+            threshold_ne_m: nalgebra::Vector2::new(
+                start.north_m + r * a.cos(),
+                start.east_m + r * a.sin(),
+            ),
+            height_m: 140.0,
+            heading_rad: a,
+            length_m: 1200.0,
+            width_m: 30.0,
+        };
+        for w in [[0.0, 0.0], [8.0 * a.cos(), 8.0 * a.sin()], [-8.0, 3.0]] {
+            if masc::planner::beyond_reach(&setup, &start, w, &runway) {
+                pruned += 1;
+                let f = masc::planner::fly(
+                    &setup,
+                    &start,
+                    runway,
+                    &mut |_| w,
+                    &mut |_, _, _| masc::model::weather::WindSample {
+                        ne_mps: w,
+                        up_mps: 0.0,
+                    },
+                    start.t_s + 1800.0,
+                    f64::INFINITY,
+                );
+                assert!(
+                    masc::planner::judge(&setup, &f, &runway).is_some(),
+                    "pruned but reachable: {runway:?} in {w:?}"
+                );
+            }
+        }
+    }
+    assert!(pruned > 10, "the bound does prune far sites: {pruned}");
 }

@@ -378,13 +378,22 @@ impl Guidance {
         // trade ((V² − V*²)/2g in true airspeed); it counts for the decisions.
         // One density evaluation per update: true airspeeds at this height.
         let k_tas = glider.tas_factor(h);
-        let v_now = k_tas * if s.airspeed_mps.is_finite() { s.airspeed_mps } else { glider.best_glide_mps };
+        let v_now = k_tas
+            * if s.airspeed_mps.is_finite() {
+                s.airspeed_mps
+            } else {
+                glider.best_glide_mps
+            };
         let v_tas = k_tas * glider.best_glide_mps;
         let h_energy = h + ((v_now * v_now - v_tas * v_tas) / (2.0 * G_MPS2)).clamp(-50.0, 500.0);
         let hyst = self.cfg.hysteresis_m;
         let dir = g.runway.dir();
         let to_start = g.approach_start_ne_m - p;
-        let cruise_dir = if to_start.norm() > 1.0 { to_start / to_start.norm() } else { dir };
+        let cruise_dir = if to_start.norm() > 1.0 {
+            to_start / to_start.norm()
+        } else {
+            dir
+        };
         let (vg_direct, _) = ground_speed_along(cruise_dir, v_tas, wind);
         let direct_slope = glider.sink_eas_mps(glider.best_glide_mps, 0.0) * k_tas / vg_direct;
         let need_direct = g.height_needed_direct(p, direct_slope);

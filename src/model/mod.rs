@@ -217,12 +217,26 @@ pub struct ModelInput {
 
 /// Advances the glider by `dt_s` in the wind `wind_ne_mps` (air-mass
 /// velocity, north/east) with vertical air motion `wind_up_mps`.
-pub fn step(p: &GliderParams, s: &mut GliderState, u: &ModelInput, wind_ne_mps: [f64; 2], wind_up_mps: f64, dt_s: f64) {
+pub fn step(
+    p: &GliderParams,
+    s: &mut GliderState,
+    u: &ModelInput,
+    wind_ne_mps: [f64; 2],
+    wind_up_mps: f64,
+    dt_s: f64,
+) {
     step_with(p, &p.factors(dt_s), s, u, wind_ne_mps, wind_up_mps);
 }
 
 /// [`step`] with the lag factors computed beforehand (the planner's loop).
-pub fn step_with(p: &GliderParams, f: &StepFactors, s: &mut GliderState, u: &ModelInput, wind_ne_mps: [f64; 2], wind_up_mps: f64) {
+pub fn step_with(
+    p: &GliderParams,
+    f: &StepFactors,
+    s: &mut GliderState,
+    u: &ModelInput,
+    wind_ne_mps: [f64; 2],
+    wind_up_mps: f64,
+) {
     let dt_s = f.dt_s;
     // Bank: first-order lag towards the (clamped) target, rate limited.
     let bank_sp = u.bank_sp_rad.clamp(-p.bank_max_rad, p.bank_max_rad);
@@ -230,7 +244,9 @@ pub fn step_with(p: &GliderParams, f: &StepFactors, s: &mut GliderState, u: &Mod
     s.bank_rad += ((bank_sp - s.bank_rad) * f.roll_lag).clamp(-max_dbank, max_dbank);
 
     // Airspeed: the autopilot's pitch loop, as a lag.
-    let v_sp = u.airspeed_sp_mps.clamp(p.stall_speed_mps, p.max_airspeed_mps);
+    let v_sp = u
+        .airspeed_sp_mps
+        .clamp(p.stall_speed_mps, p.max_airspeed_mps);
     let v_old = s.airspeed_mps.max(1.0);
     s.airspeed_mps += (v_sp - s.airspeed_mps) * f.airspeed_lag;
     let v = s.airspeed_mps.max(1.0);

@@ -21,10 +21,15 @@ pub use setup::Setup;
 
 /// The coarse step is this many fine steps...
 const COARSE_STEP_FACTOR: f64 = 4.0;
-/// ...but never longer than this, s.
-const COARSE_STEP_MAX_S: f64 = 0.5;
-/// Coarse steps only this far above the runway, m.
-const COARSE_ABOVE_AGL_M: f64 = 300.0;
+/// ...but never longer than this, s (the bank lag is 1 s or more).
+const COARSE_STEP_MAX_S: f64 = 1.0;
+/// Coarse steps only this far above the runway, m; the flare and the last
+/// part of the final are flown at the fine step.
+const COARSE_ABOVE_AGL_M: f64 = 60.0;
+/// Wind samples are flown at this multiple of the planner's step: they only
+/// have to say "lands" or "does not" (a test checks they agree with the fine
+/// step on the paper's scenarios).
+pub const SAMPLE_STEP_FACTOR: f64 = 2.5;
 
 /// One point of a flown or predicted track.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -90,7 +95,11 @@ pub fn fly(
     // Far above the runway in the cruise and the spiral nothing is decided
     // within a second: a coarser step there costs no accuracy that matters
     // (a test compares both) and makes the fast-time flight 3× cheaper.
-    let coarse = glider.factors((COARSE_STEP_FACTOR * setup.step_s).min(COARSE_STEP_MAX_S).max(setup.step_s));
+    let coarse = glider.factors(
+        (COARSE_STEP_FACTOR * setup.step_s)
+            .min(COARSE_STEP_MAX_S)
+            .max(setup.step_s),
+    );
     let mut s = *start;
     let w0 = wind_estimate(s.height_m);
     let geometry = LandingGeometry::new(runway, &s, w0, glider, &setup.guidance);
@@ -119,7 +128,11 @@ pub fn fly(
         if g.phase != flight.phases.last().map_or(Phase::Cruise, |p| p.0) {
             flight.phases.push((g.phase, s.t_s));
         }
-        let f = if g.phase <= Phase::Loiter && g.height_agl_m > COARSE_ABOVE_AGL_M { &coarse } else { &fine };
+        let f = if g.phase < Phase::Flare && g.height_agl_m > COARSE_ABOVE_AGL_M {
+            &coarse
+        } else {
+            &fine
+        };
         let dt = f.dt_s;
         let target: AttitudeTarget = follower.update(&g, s.course_rad(), s.airspeed_mps, dt);
         let flare = (g.phase == Phase::Flare)
@@ -337,10 +350,15 @@ pub fn evaluate(
     );
     let verdict = judge(setup, &flight, &c.runway);
     let wind_success_frac = (setup.wind_samples > 1).then(|| {
+        let mut sampler = setup.clone();
+        sampler.step_s = setup.step_s * SAMPLE_STEP_FACTOR;
         let ok = wind_samples(wind, setup.wind_samples)
             .filter(|w| {
+                if beyond_reach(setup, start, *w, &c.runway) {
+                    return false;
+                }
                 let f = fly(
-                    setup,
+                    &sampler,
                     start,
                     c.runway,
                     &mut |_| *w,
@@ -348,7 +366,7 @@ pub fn evaluate(
                     t_max,
                     f64::INFINITY,
                 );
-                judge(setup, &f, &c.runway).is_none()
+                judge(&sampler, &f, &c.runway).is_none()
             })
             .count();
         ok as f64 / setup.wind_samples as f64
@@ -365,6 +383,43 @@ pub fn evaluate(
         compute_time_s: t0.elapsed().as_secs_f64(),
         flight,
     }
+}
+
+/// A site is certainly out of reach when even the best glide over the
+/// ground towards it, at any airspeed in the envelope and in this wind,
+/// straight from here with no turn, cannot cover the distance to the
+/// threshold with the energy height on board. Such wind samples need not be
+/// flown.
+pub fn beyond_reach(setup: &Setup, start: &GliderState, wind: [f64; 2], runway: &Runway) -> bool {
+    let g = &setup.glider;
+    let to = runway.threshold_ne_m - start.pos_ne_m();
+    let dist = to.norm();
+    if dist < 1.0 {
+        return false;
+    }
+    let dir = to / dist;
+    let w_along = wind[0] * dir.x + wind[1] * dir.y;
+    let w_cross = -wind[0] * dir.y + wind[1] * dir.x;
+    // Thinner air at the top makes true speeds larger for the same glide
+    // angle; the lowest density on the way (the start) bounds the tailwind gain.
+    let k = g.tas_factor(start.height_m.max(runway.height_m));
+    let v_best = k * g.best_glide_mps;
+    let v_now = k * start.airspeed_mps.max(0.0);
+    let energy_h = start.height_m - runway.height_m
+        + ((v_now * v_now - v_best * v_best) / (2.0 * crate::units::G_MPS2)).max(0.0);
+    if energy_h <= 0.0 {
+        return true;
+    }
+    let best_ratio = (0..=16)
+        .map(|i| {
+            let v = g.min_airspeed_mps
+                + (g.max_airspeed_mps - g.min_airspeed_mps) * f64::from(i) / 16.0;
+            let v_tas = k * v;
+            let vg = (v_tas * v_tas - w_cross * w_cross).max(0.0).sqrt() + w_along;
+            vg / (k * g.sink_eas_mps(v, 0.0))
+        })
+        .fold(f64::MIN, f64::max);
+    dist > energy_h * best_ratio
 }
 
 /// Deterministic wind samples around `wind`: speed ±30 % and direction
