@@ -29,6 +29,17 @@ pub fn wrap_pi(angle_rad: f64) -> f64 {
     if !angle_rad.is_finite() {
         return angle_rad;
     }
+    // Fast paths for the common case of an angle just past ±π (hot in the
+    // planner's loop); the general case below.
+    if angle_rad > -PI && angle_rad <= PI {
+        return angle_rad;
+    }
+    if angle_rad > PI && angle_rad <= 3.0 * PI {
+        return angle_rad - 2.0 * PI;
+    }
+    if angle_rad > -3.0 * PI && angle_rad <= -PI {
+        return angle_rad + 2.0 * PI;
+    }
     let mut a = angle_rad.rem_euclid(2.0 * PI); // [0, 2π)
     if a > PI {
         a -= 2.0 * PI;

@@ -63,17 +63,14 @@ pub fn line(p: Vector2<f64>, w_i: Vector2<f64>, w_next: Vector2<f64>, delta_m: f
         };
     }
     let theta = bearing(seg);
+    // R_u cos β and −R_u sin β are the projections of p − W_i on the segment
+    // direction and on its right-hand normal: the same quantities as the
+    // angle form above, without two atan2 calls per step.
+    let u = seg / seg.norm();
     let rel = p - w_i;
-    let r_u = rel.norm();
-    let (along_m, cross_m) = if r_u < DEGENERATE_M {
-        (0.0, 0.0)
-    } else {
-        let beta = theta - bearing(rel);
-        let along = (r_u * r_u - (r_u * beta.sin()).powi(2)).max(0.0).sqrt() * beta.cos().signum();
-        // Right of the track is positive: p is right when θ_u > θ, i.e. β < 0.
-        (along, -r_u * beta.sin())
-    };
-    let carrot = w_i + (along_m + delta_m) * unit(theta);
+    let along_m = rel.dot(&u);
+    let cross_m = rel.x * -u.y + rel.y * u.x;
+    let carrot = w_i + (along_m + delta_m) * u;
     let to = carrot - p;
     Carrot {
         course_sp_rad: if to.norm() < DEGENERATE_M {

@@ -410,17 +410,18 @@ impl Guidance {
                 self.start_direct_final(p);
             } else if near_circle {
                 self.margin_m
-                    .get_or_insert(h - g.height_needed_on_circle(p));
+                    .get_or_insert(h_energy - g.height_needed_on_circle(p));
                 self.phase = Phase::Loiter;
             }
         }
         if self.phase == Phase::Loiter {
             let arc = g.arc_to_downwind(p);
+            let need_on_circle = g.cutoff_height_m + arc * g.loiter_radius_m * g.loiter_slope;
             let window = (self.cfg.lookahead_m / g.loiter_radius_m).clamp(0.05, 0.5);
             if arc > std::f64::consts::PI {
                 self.decided_this_pass = false;
             }
-            if h + hyst < g.height_needed_on_circle(p) && h + hyst < need_direct {
+            if h + hyst < need_on_circle && h + hyst < need_direct {
                 // Cannot afford the way round: cut across to the final.
                 self.start_direct_final(p);
             } else if arc <= window && !self.decided_this_pass {

@@ -97,6 +97,23 @@ pub struct GliderParams {
     pub touchdown_airspeed_mps: f64,
     /// Mean sea level altitude of the local frame's height 0 (for density).
     pub origin_alt_msl_m: f64,
+    /// √(ρ0/ρ) every [`TAS_TABLE_STEP_M`] from [`TAS_TABLE_MIN_M`] MSL: the
+    /// planner asks for it twice a step, and `powf` was a seventh of its time.
+    tas_table: std::sync::Arc<[f64]>,
+}
+
+/// Height step of the true-airspeed table, m (interpolation error < 2e-6, relative).
+pub const TAS_TABLE_STEP_M: f64 = 50.0;
+/// Lowest altitude in the table, m MSL; the top is the tropopause (11 km).
+pub const TAS_TABLE_MIN_M: f64 = -1000.0;
+
+fn tas_table() -> std::sync::Arc<[f64]> {
+    let n = ((11_000.0 - TAS_TABLE_MIN_M) / TAS_TABLE_STEP_M) as usize + 1;
+    (0..n)
+        .map(|i| {
+            1.0 / atmosphere::density_ratio(TAS_TABLE_MIN_M + i as f64 * TAS_TABLE_STEP_M).sqrt()
+        })
+        .collect()
 }
 
 impl GliderParams {
@@ -123,12 +140,20 @@ impl GliderParams {
             flare_height_m: profile.flare.flare_height_m,
             touchdown_airspeed_mps: profile.flare.touchdown_airspeed_mps,
             origin_alt_msl_m,
+            tas_table: tas_table(),
         }
     }
 
     /// True over equivalent airspeed, √(ρ0/ρ), at local height `height_m`.
     pub fn tas_factor(&self, height_m: f64) -> f64 {
-        1.0 / atmosphere::density_ratio(self.origin_alt_msl_m + height_m).sqrt()
+        let x = (self.origin_alt_msl_m + height_m - TAS_TABLE_MIN_M) / TAS_TABLE_STEP_M;
+        let last = self.tas_table.len() - 1;
+        if !(x >= 0.0) {
+            return self.tas_table[0];
+        }
+        let i = (x as usize).min(last - 1);
+        let f = (x - i as f64).min(1.0);
+        self.tas_table[i] + f * (self.tas_table[i + 1] - self.tas_table[i])
     }
 
     /// True airspeed for an equivalent airspeed at local height `height_m`.
@@ -311,6 +336,20 @@ mod tests {
             climb_mps: 0.0,
             vel_ne_mps: [v, 0.0],
         }
+    }
+
+    #[test]
+    fn the_tas_table_matches_the_atmosphere() {
+        let p = cessna();
+        for h in [-999.0, -10.0, 0.0, 137.0, 1234.5, 3000.0, 8888.0, 10_999.0] {
+            let exact = atmosphere::tas_from_eas(1.0, h);
+            assert!(
+                (p.tas_factor(h) - exact).abs() < 2e-6,
+                "{h}: {} vs {exact}",
+                p.tas_factor(h)
+            );
+        }
+        assert!(p.tas_factor(f64::NAN).is_finite() && p.tas_factor(50_000.0).is_finite());
     }
 
     #[test]
