@@ -148,7 +148,7 @@ impl GliderParams {
     pub fn tas_factor(&self, height_m: f64) -> f64 {
         let x = (self.origin_alt_msl_m + height_m - TAS_TABLE_MIN_M) / TAS_TABLE_STEP_M;
         let last = self.tas_table.len() - 1;
-        if !(x >= 0.0) {
+        if x.is_nan() || x < 0.0 {
             return self.tas_table[0];
         }
         let i = (x as usize).min(last - 1);
