@@ -249,7 +249,7 @@ fn real_main(command: Command) -> Result<(), CliError> {
                 })?;
             }
             if let Some(path) = &svg {
-                masc::plot::draw(path, &scenario, &run).map_err(CliError::Plot)?;
+                masc::plot::draw(path, &scenario, &setup, &run).map_err(CliError::Plot)?;
             }
             if json {
                 println!("{body}");

@@ -269,3 +269,25 @@ fn the_reach_bound_never_prunes_a_site_that_can_be_reached() {
     }
     assert!(pruned > 10, "the bound does prune far sites: {pruned}");
 }
+
+#[test]
+fn sim_draws_an_svg_with_every_site() {
+    let sc = scenario("paper-t3-sites.toml");
+    let (setup, profile) = setup_for(&sc);
+    let run = masc::sim::simulate(&setup, &sc, &profile);
+    let path = std::env::temp_dir().join(format!("masc-plot-{}.svg", std::process::id()));
+    masc::plot::draw(&path, &sc, &setup, &run).expect("drawn");
+    let svg = std::fs::read_to_string(&path).unwrap();
+    let _ = std::fs::remove_file(&path);
+    assert!(svg.starts_with("<svg"));
+    for site in [
+        "site1",
+        "site2",
+        "site3",
+        "site4",
+        "reachable footprint",
+        "height against distance to go",
+    ] {
+        assert!(svg.contains(site), "{site} missing from the plot");
+    }
+}
