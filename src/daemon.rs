@@ -16,13 +16,14 @@ use serde_json::json;
 use tokio::sync::mpsc;
 use tokio::time::{Instant, MissedTickBehavior};
 
+use crate::audit::Audit;
 use crate::link::intervals::{IntervalEvent, IntervalManager};
 use crate::link::peer::{PeerEvent, Verdict};
 use crate::link::transport::{Link, LinkStats};
 use crate::link::{
     ComponentAddr, ComponentId, Frame, FrameEncoder, MavMessage, PeerTracker, SystemId,
 };
-use crate::params::DaemonParams;
+use crate::params::{AircraftProfile, DaemonParams, SiteSet};
 use crate::telemetry::{TelemetryDecoder, TelemetryEvent, VehicleState};
 
 /// How often timers (heartbeat loss, interval requests) are polled.
@@ -58,10 +59,27 @@ pub struct Session {
     peer: PeerTracker,
     intervals: Option<IntervalManager>,
     telemetry: Option<TelemetryDecoder>,
+    /// Engine monitor and planner; `None` when no aircraft profile was given.
+    audit: Option<Audit>,
+    /// Kept until discovery builds the audit.
+    aircraft: Option<(AircraftProfile, Option<SiteSet>)>,
     events: Vec<Event>,
 }
 
 impl Session {
+    /// A session that monitors the engine with `profile` and plans over
+    /// `sites` once a failure is declared.
+    pub fn with_aircraft(
+        params: DaemonParams,
+        profile: AircraftProfile,
+        sites: Option<SiteSet>,
+    ) -> Self {
+        let mut s = Self::new(params);
+        s.aircraft = Some((profile, sites));
+        s
+    }
+
+    /// A session that only watches the link and the vehicle state.
     pub fn new(params: DaemonParams) -> Self {
         let me = ComponentAddr {
             system: SystemId(params.link.system_id),
@@ -73,6 +91,8 @@ impl Session {
             encoder: FrameEncoder::new(me),
             intervals: None,
             telemetry: None,
+            audit: None,
+            aircraft: None,
             events: Vec::new(),
             params,
         }
@@ -144,6 +164,15 @@ impl Session {
                 self.on_telemetry_event(e, now);
             }
         }
+        if let (Some(audit), Some(tel)) = (self.audit.as_mut(), self.telemetry.as_ref()) {
+            for (kind, fields) in audit.on_state(tel.state()) {
+                self.events.push(Event {
+                    t_s: tel.state().t_s,
+                    event: kind,
+                    detail: detail(fields),
+                });
+            }
+        }
         self.poll_intervals(now)
     }
 
@@ -183,6 +212,9 @@ impl Session {
                     now,
                 ));
                 self.telemetry = Some(TelemetryDecoder::new(ap.flavour, &self.params.telemetry));
+                if let Some((profile, sites)) = self.aircraft.take() {
+                    self.audit = Some(Audit::new(self.params.clone(), profile, sites));
+                }
                 self.emit(
                     "connected",
                     json!({
@@ -314,6 +346,7 @@ impl Session {
             "telemetry": self.telemetry.as_ref().map(TelemetryDecoder::stats),
             "streams": self.intervals.as_ref().map(IntervalManager::health),
             "state": self.state().map(VehicleState::to_json),
+            "engine": self.audit.as_ref().map(Audit::health),
         })
     }
 

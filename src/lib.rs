@@ -5,15 +5,18 @@
 //! [`guidance`], [`control`], [`planner`]) have no I/O and no clock of their
 //! own; [`daemon`], [`sim`] and the binaries are the thin edges.
 
+pub mod audit;
 pub mod control;
 pub mod daemon;
 pub mod geo;
 pub mod guidance;
 pub mod link;
 pub mod model;
+pub mod monitor;
 pub mod params;
 pub mod planner;
 pub mod plot;
+pub mod replay;
 pub mod report;
 pub mod sim;
 pub mod telemetry;

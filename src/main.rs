@@ -73,6 +73,20 @@ enum Command {
         #[arg(long)]
         report: Option<PathBuf>,
     },
+    /// Run the monitoring and planning path over a recorded flight (.tlog) at
+    /// the vehicle's clock; sends nothing, writes the same events as `run`.
+    Replay {
+        #[arg(long)]
+        params: PathBuf,
+        #[arg(long)]
+        tlog: PathBuf,
+        #[arg(long)]
+        sites: Option<PathBuf>,
+        #[arg(long)]
+        events: Option<PathBuf>,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
+    },
     /// Validate a parameter file (and the profile and sites it names).
     Check {
         #[arg(long)]
@@ -94,6 +108,12 @@ enum CliError {
     Runtime(#[source] std::io::Error),
     #[error("cannot write {}: {source}", path.display())]
     Write {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("cannot read {}: {source}", path.display())]
+    Read {
         path: PathBuf,
         #[source]
         source: std::io::Error,
@@ -210,9 +230,56 @@ fn real_main(command: Command) -> Result<(), CliError> {
                     snapshot_file: snapshot,
                     events_tx: None,
                 };
-                daemon::run(Session::new(p), link, shutdown_signal(), outputs).await
+                daemon::run(
+                    Session::with_aircraft(p, aircraft, sites),
+                    link,
+                    shutdown_signal(),
+                    outputs,
+                )
+                .await
             })?;
             tracing::info!("masc stopped");
+            Ok(())
+        }
+        Command::Replay {
+            params,
+            tlog,
+            sites,
+            events,
+            overrides,
+        } => {
+            let overrides = parse_overrides(&overrides)?;
+            let (p, aircraft, sites) = load_all(&params, &overrides, sites.as_deref())?;
+            let bytes = std::fs::read(&tlog).map_err(|source| CliError::Read {
+                path: tlog.clone(),
+                source,
+            })?;
+            let mut session = Session::with_aircraft(p, aircraft, sites);
+            let result = masc::replay::replay(&mut session, &bytes);
+            let mut lines = String::new();
+            for e in &result.events {
+                lines.push_str(&serde_json::to_string(e).unwrap_or_default());
+                lines.push('\n');
+                let t = e.t_s.map_or("       -".to_string(), |t| format!("{t:8.2}"));
+                println!("{t}  {}", e.event);
+            }
+            if let Some(path) = &events {
+                use std::io::Write;
+                std::fs::OpenOptions::new()
+                    .create(true)
+                    .append(true)
+                    .open(path)
+                    .and_then(|mut f| f.write_all(lines.as_bytes()))
+                    .map_err(|source| CliError::Write {
+                        path: path.clone(),
+                        source,
+                    })?;
+            }
+            println!(
+                "{} records replayed, {} events",
+                result.records,
+                result.events.len()
+            );
             Ok(())
         }
         Command::Plan {

@@ -289,7 +289,7 @@ fn arduplane_recording_decodes_completely_and_shows_the_failure() {
         }
     }
     assert!(rpm_before.unwrap() > 3000.0, "{rpm_before:?}");
-    assert_eq!(min_rpm_after, 0.0);
+    assert!(min_rpm_after < 1.0, "{min_rpm_after}");
     // RAW_IMU xacc −55 → −593 mg at the cut.
     assert!(min_xacc_after < -5.0, "{min_xacc_after}");
     assert_eq!(d.stats().rejected_nonfinite, 0);
@@ -337,4 +337,30 @@ fn px4_recording_decodes_with_highres_imu_and_no_rpm() {
         s.home.is_some() && s.position.unwrap().value.ned_m.is_some(),
         "PX4 sent HOME_POSITION"
     );
+}
+
+#[test]
+fn an_all_zero_esc_telemetry_is_no_esc_and_never_displaces_the_rpm_sensor() {
+    let mut d = ardupilot();
+    d.apply(&MavMessage::RPM(m::RPM_DATA {
+        rpm1: 3400.0,
+        rpm2: -1.0,
+    }));
+    d.apply(&MavMessage::ESC_TELEMETRY_1_TO_4(
+        m::ESC_TELEMETRY_1_TO_4_DATA::default(),
+    ));
+    assert_eq!(d.state().engine_rpm.unwrap().value.rpm, 3400.0);
+    assert!(!d
+        .state()
+        .rpm_sources_seen
+        .contains(&RpmSource::EscTelemetry));
+    // A real ESC reading is a lower-priority source: used only when RPM is stale.
+    let esc = MavMessage::ESC_TELEMETRY_1_TO_4(m::ESC_TELEMETRY_1_TO_4_DATA {
+        rpm: [3300, 0, 0, 0],
+        voltage: [1200, 0, 0, 0],
+        count: [5, 0, 0, 0],
+        ..Default::default()
+    });
+    d.apply(&esc);
+    assert_eq!(d.state().engine_rpm.unwrap().value.source, RpmSource::Rpm);
 }

@@ -31,6 +31,8 @@ pub struct AircraftProfile {
 #[serde(deny_unknown_fields)]
 pub struct EngineModel {
     pub cruise_airspeed_mps: f64,
+    /// Throttle in level cruise at that airspeed, 0–1.
+    pub cruise_throttle_frac: f64,
     pub idle_rpm: f64,
     pub full_throttle_rpm: f64,
     /// Body-x specific force in level cruise, m/s² (small, positive or negative).
@@ -156,7 +158,7 @@ impl AircraftProfile {
             3.0,
             120.0,
         );
-        c.range("engine_out.glide_ratio", g.glide_ratio, "", 2.0, 60.0);
+        c.range("engine_out.glide_ratio", g.glide_ratio, "", 1.5, 60.0);
         c.range(
             "engine_out.stall_speed_mps",
             g.stall_speed_mps,

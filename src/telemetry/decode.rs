@@ -348,6 +348,11 @@ impl TelemetryDecoder {
             }
             M::RPM(r) => self.rpm(f64::from(r.rpm1), RpmSource::Rpm),
             M::EFI_STATUS(e) => self.rpm(f64::from(e.rpm), RpmSource::EfiStatus),
+            // ArduPilot sends this at 1 Hz even with no ESC telemetry, all zeros:
+            // that is "no ESC", not "0 RPM".
+            M::ESC_TELEMETRY_1_TO_4(e) if e.count[0] == 0 && e.voltage[0] == 0 && e.rpm[0] == 0 => {
+                Ok(false)
+            }
             M::ESC_TELEMETRY_1_TO_4(e) => self.rpm(f64::from(e.rpm[0]), RpmSource::EscTelemetry),
             M::RAW_RPM(r) if r.index == 0 => self.rpm(f64::from(r.frequency), RpmSource::RawRpm),
             M::SCALED_IMU(i) => self.accel_milli_g(
@@ -538,6 +543,13 @@ impl TelemetryDecoder {
         within(rpm < 100_000.0)?;
         self.state.rpm_sources_seen.insert(source);
         let t = self.now_s();
+        // One engine, several possible sources: keep to the preferred one
+        // while it is fresh, so readings of different sensors never mix.
+        if let Some(cur) = &self.state.engine_rpm {
+            if source > cur.value.source && t - cur.t_s <= self.stale_after_s {
+                return Ok(false);
+            }
+        }
         Ok(Self::store(
             &mut self.state.engine_rpm,
             EngineRpm { rpm, source },
