@@ -132,10 +132,20 @@ impl Audit {
     /// engine-out model; `None` without sites, a local frame or a position.
     fn plan(&mut self, state: &VehicleState) -> Option<Note> {
         let sites = self.sites.as_ref()?;
-        let reference = state.reference?;
         let pos = state.position?.value;
-        let ned = pos.ned_m?;
-        let frame = crate::geo::LocalFrame::new(reference.origin);
+        // The local frame of the state, or — with no HOME_POSITION heard (it is
+        // in no default stream) — one at the aircraft, at home's altitude
+        // (altitude less height above home): any origin serves the planner.
+        let origin = state
+            .reference
+            .map(|r| r.origin)
+            .unwrap_or(crate::geo::Geodetic {
+                alt_m: pos.geodetic.alt_m - pos.alt_rel_home_m,
+                ..pos.geodetic
+            });
+        let frame = crate::geo::LocalFrame::new(origin);
+        let ned = frame.ned_from_geodetic(&pos.geodetic);
+        let height_m = frame.local_from_geodetic(&pos.geodetic).height_m;
         let file_frame = sites.frame();
         let candidates: Vec<Candidate> = sites
             .sites
@@ -155,7 +165,7 @@ impl Audit {
                 }
             })
             .collect();
-        let setup = Setup::engine_out(&self.params, &self.profile, reference.origin.alt_m);
+        let setup = Setup::engine_out(&self.params, &self.profile, origin.alt_m);
         let vel = state
             .vel_ned_mps
             .map_or([0.0, 0.0], |v| [v.value.x, v.value.y]);
@@ -166,7 +176,7 @@ impl Audit {
             t_s: state.t_s.unwrap_or(0.0),
             north_m: ned.x,
             east_m: ned.y,
-            height_m: pos.height_m.unwrap_or(pos.alt_rel_home_m),
+            height_m,
             heading_rad: heading,
             bank_rad: state.attitude.map_or(0.0, |a| a.value.roll_rad),
             airspeed_mps: state
