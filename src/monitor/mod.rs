@@ -30,12 +30,12 @@ use crate::units::G_MPS2;
 pub const RPM_STALE_S: f64 = 1.0;
 /// RPM below this fraction of the expected value counts as degraded (partial
 /// thrust), not failed.
-pub const RPM_DEGRADED_RATIO: f64 = 0.8;
+pub const RPM_DEGRADED_RATIO: f64 = 0.85;
 /// Low-pass time constant of the specific force: turbulence is faster.
-pub const ACCEL_FILTER_S: f64 = 0.4;
+pub const ACCEL_FILTER_S: f64 = 0.25;
 /// The specific force is "low" when it has lost more than this share of the
 /// thrust the throttle should give...
-pub const ACCEL_LOW_FRAC: f64 = 0.5;
+pub const ACCEL_LOW_FRAC: f64 = 0.65;
 /// ... and "normal" (contradicting a failure) when it has lost less than this.
 pub const ACCEL_NORMAL_FRAC: f64 = 0.2;
 /// Acceleration is only evidence when the expected thrust is at least this
