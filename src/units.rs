@@ -17,12 +17,6 @@ pub fn deg_to_rad(deg: f64) -> f64 {
     deg.to_radians()
 }
 
-/// Radians to degrees.
-#[inline]
-pub fn rad_to_deg(rad: f64) -> f64 {
-    rad.to_degrees()
-}
-
 /// Wraps an angle to (−π, π]. Non-finite input is returned unchanged so the
 /// caller's own validation sees it.
 pub fn wrap_pi(angle_rad: f64) -> f64 {

@@ -220,7 +220,11 @@ impl LandingGeometry {
     /// Arc (radians, in the turn direction, [0, 2π)) on a circle about
     /// `center` from `p`'s angle to `target`'s.
     fn arc(&self, center: Vector2<f64>, p: Vector2<f64>, target: Vector2<f64>) -> f64 {
-        wrap_2pi(self.turn_sign * (bearing(target - center) - bearing(p - center)))
+        // The angle from p's radius to the target's, clockwise positive: one
+        // atan2 of the cross and dot products instead of two bearings.
+        let (a, b) = (p - center, target - center);
+        let cw = (a.x * b.y - a.y * b.x).atan2(a.dot(&b));
+        wrap_2pi(self.turn_sign * cw)
     }
 
     /// Arc from `p` to the downwind start U' on the loiter circle.
@@ -303,8 +307,19 @@ pub struct Guidance {
 
 /// Airspeed schedule: best glide, plus half the headwind (speed to fly for
 /// range), within [V*, 1.3 V*].
-fn speed_to_fly(glider: &GliderParams, course_rad: f64, wind: Vector2<f64>) -> f64 {
-    let headwind = -wind.dot(&unit(course_rad));
+fn speed_to_fly(
+    glider: &GliderParams,
+    carrot: &Carrot,
+    p: Vector2<f64>,
+    wind: Vector2<f64>,
+) -> f64 {
+    let to = carrot.carrot_ne_m - p;
+    let dir = if to.norm() > 1e-3 {
+        to / to.norm()
+    } else {
+        unit(carrot.course_sp_rad)
+    };
+    let headwind = -wind.dot(&dir);
     (glider.best_glide_mps + 0.5 * headwind.max(0.0)).min(1.3 * glider.best_glide_mps)
 }
 
@@ -489,7 +504,7 @@ impl Guidance {
                         self.cfg.lookahead_m,
                     );
                     let to_go = (g.loiter_center_ne_m - p).norm() + g.final_length_m;
-                    (c, 0.0, speed_to_fly(glider, c.course_sp_rad, wind), to_go)
+                    (c, 0.0, speed_to_fly(glider, &c, p, wind), to_go)
                 }
                 (Phase::Loiter, _) => {
                     let lambda = g.turn_sign * self.cfg.loiter_lead_rad;
@@ -534,7 +549,7 @@ impl Guidance {
                 (_, Leg::Intercept { from_ne_m }) => {
                     let c = carrot::line(p, from_ne_m, g.approach_start_ne_m, self.cfg.lookahead_m);
                     let to_go = (g.approach_start_ne_m - p).norm() + g.final_length_m;
-                    (c, 0.0, speed_to_fly(glider, c.course_sp_rad, wind), to_go)
+                    (c, 0.0, speed_to_fly(glider, &c, p, wind), to_go)
                 }
                 (_, Leg::Final { start_ne_m }) => {
                     let c = carrot::line(p, start_ne_m, g.aim_ne_m, self.cfg.lookahead_m);
@@ -545,7 +560,7 @@ impl Guidance {
                     let v = if self.phase == Phase::Flare {
                         glider.touchdown_airspeed_mps
                     } else {
-                        (speed_to_fly(glider, c.course_sp_rad, wind) + 0.05 * high_m.max(0.0))
+                        (speed_to_fly(glider, &c, p, wind) + 0.05 * high_m.max(0.0))
                             .min(1.3 * glider.best_glide_mps)
                     };
                     (c, 0.0, v, to_go)

@@ -168,15 +168,6 @@ impl Site {
             },
         }
     }
-
-    /// The threshold as a geodetic position (needs the file's frame for local sites).
-    pub fn threshold_geodetic(&self, file_frame: Option<&LocalFrame>) -> Option<Geodetic> {
-        match (self.threshold, file_frame) {
-            (SitePosition::Geodetic(g), _) => Some(g),
-            (SitePosition::Local(l), Some(ff)) => Some(ff.geodetic_from_local(&l)),
-            (SitePosition::Local(_), None) => None,
-        }
-    }
 }
 
 /// The candidate sites for `masc run --sites`, from a sites file or from the
