@@ -13,7 +13,7 @@ use serde::Serialize;
 
 use crate::model::{GliderParams, GliderState};
 use crate::units::{wrap_2pi, G_MPS2};
-use carrot::{bearing, unit, Carrot};
+use carrot::{unit, Carrot};
 
 /// The flight phases, in the only order they may be entered.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
