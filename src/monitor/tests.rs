@@ -79,6 +79,13 @@ fn fly(story: &Story) -> (Option<f64>, Vec<Transition>) {
         .iter()
         .find(|tr| tr.to == Health::Failed)
         .map(|tr| tr.t_s);
+    if let Some(t) = failed {
+        // Figures for the notes: `cargo test monitor -- --nocapture`.
+        println!(
+            "declared at {t:.2} s (latency {:.2} s after {FAIL_AT} s)",
+            t - FAIL_AT
+        );
+    }
     (failed, out)
 }
 
