@@ -6,8 +6,17 @@ use masc::params::{AircraftProfile, Scenario};
 use masc::planner::{Infeasible, Setup};
 use masc::report::Outcome;
 
+/// The scenario's aircraft flown with its own daemon parameters where the
+/// project ships them (params/<aircraft>.toml), else params/masc.toml.
 fn setup_for(scenario: &Scenario) -> (Setup, AircraftProfile) {
-    let p = common::params();
+    let own = common::root()
+        .join("params")
+        .join(format!("{}.toml", scenario.aircraft));
+    let p = if own.exists() {
+        masc::params::DaemonParams::load_with_env(&own, &[], std::iter::empty()).unwrap()
+    } else {
+        common::params()
+    };
     let profile = AircraftProfile::load(
         &p.base_dir()
             .join("aircraft")
@@ -76,7 +85,7 @@ fn sim_lands_every_scenario_on_its_site_within_the_criteria() {
         .map(|e| e.unwrap().path())
         .collect();
     files.sort();
-    assert!(files.len() >= 11);
+    assert!(files.len() >= 14);
     for f in files {
         let sc = Scenario::load(&f).unwrap();
         let (setup, profile) = setup_for(&sc);
