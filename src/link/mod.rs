@@ -1,6 +1,7 @@
 //! The MAVLink link: connection strings, framing, transports with reconnect,
 //! autopilot discovery and heartbeat tracking, message-interval requests.
 
+pub mod commands;
 pub mod conn;
 pub mod frame;
 pub mod ids;
