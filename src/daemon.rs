@@ -19,6 +19,7 @@ use tokio::time::{Instant, MissedTickBehavior};
 use crate::audit::Audit;
 use crate::link::intervals::{IntervalEvent, IntervalManager};
 use crate::link::peer::{PeerEvent, Verdict};
+use crate::link::tlog::TlogWriter;
 use crate::link::transport::{Link, LinkStats};
 use crate::link::{
     ComponentAddr, ComponentId, Frame, FrameEncoder, MavMessage, PeerTracker, SystemId,
@@ -402,6 +403,8 @@ pub struct Outputs {
     pub snapshot_file: Option<PathBuf>,
     /// In-process observers (tests).
     pub events_tx: Option<mpsc::UnboundedSender<Event>>,
+    /// Flight log: every frame in and out, as a rotated `.tlog`.
+    pub tlog: Option<TlogWriter>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -422,7 +425,7 @@ pub async fn run(
     mut session: Session,
     mut link: Link,
     shutdown: impl std::future::Future<Output = ()>,
-    outputs: Outputs,
+    mut outputs: Outputs,
 ) -> Result<(), DaemonError> {
     let mut events_file = match &outputs.events_file {
         Some(path) => Some(
@@ -451,7 +454,10 @@ pub async fn run(
         let out = tokio::select! {
             () = &mut shutdown => break,
             frame = link.frames.recv() => match frame {
-                Some(f) => session.on_frame(f, Instant::now()),
+                Some(f) => {
+                    log_frame(&mut outputs.tlog, &f.raw);
+                    session.on_frame(f, Instant::now())
+                }
                 None => break,
             },
             _ = heartbeat.tick() => vec![session.heartbeat()],
@@ -464,10 +470,14 @@ pub async fn run(
                     session.log_health(&stats);
                 }
                 write_snapshot(&outputs, &session, &stats);
+                if let Some(t) = outputs.tlog.as_mut() {
+                    let _ = t.flush();
+                }
                 Vec::new()
             }
         };
         for bytes in out {
+            log_frame(&mut outputs.tlog, &bytes);
             link.send(bytes);
         }
         for e in session.drain_events() {
@@ -486,7 +496,23 @@ pub async fn run(
         }
     }
     write_snapshot(&outputs, &session, &link.stats());
+    if let Some(t) = outputs.tlog.as_mut() {
+        if let Err(e) = t.flush() {
+            tracing::error!(error = %e, "cannot flush the flight log");
+        }
+    }
     Ok(())
+}
+
+/// Appends a frame to the flight log; a failing log is reported once and
+/// then dropped — it must never stop the daemon.
+fn log_frame(tlog: &mut Option<TlogWriter>, bytes: &[u8]) {
+    if let Some(t) = tlog.as_mut() {
+        if let Err(e) = t.write_frame(bytes) {
+            tracing::error!(path = %t.path().display(), error = %e, "flight log failed; logging stops");
+            *tlog = None;
+        }
+    }
 }
 
 /// Writes the snapshot atomically (temp file + rename) so a reader never sees

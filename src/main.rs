@@ -47,6 +47,12 @@ enum Command {
         /// Rewrite this file every second with the vehicle state and link health (JSON).
         #[arg(long)]
         snapshot: Option<PathBuf>,
+        /// Record every frame in and out as .tlog files in this directory.
+        #[arg(long)]
+        tlog_dir: Option<PathBuf>,
+        /// Start a new .tlog file past this size, MB.
+        #[arg(long, default_value_t = 64)]
+        tlog_max_mb: u64,
         /// Parameter override, `section.key=value`; may be repeated.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
@@ -206,6 +212,8 @@ fn real_main(command: Command) -> Result<(), CliError> {
             sites,
             events,
             snapshot,
+            tlog_dir,
+            tlog_max_mb,
             overrides,
         } => {
             let mut overrides = parse_overrides(&overrides)?;
@@ -214,6 +222,16 @@ fn real_main(command: Command) -> Result<(), CliError> {
             }
             let (p, aircraft, sites) = load_all(&params, &overrides, sites.as_deref())?;
             tracing::info!(link = %p.link.connect, aircraft = %aircraft.name, sites = sites.as_ref().map_or(0, |s| s.sites.len()), "masc starting");
+            let tlog = match &tlog_dir {
+                Some(dir) => Some(
+                    masc::link::tlog::TlogWriter::create(dir, tlog_max_mb.saturating_mul(1 << 20))
+                        .map_err(|source| CliError::Write {
+                            path: dir.clone(),
+                            source,
+                        })?,
+                ),
+                None => None,
+            };
             let runtime = tokio::runtime::Builder::new_multi_thread()
                 .worker_threads(2)
                 .enable_all()
@@ -229,6 +247,7 @@ fn real_main(command: Command) -> Result<(), CliError> {
                     events_file: events,
                     snapshot_file: snapshot,
                     events_tx: None,
+                    tlog,
                 };
                 daemon::run(
                     Session::with_aircraft(p, aircraft, sites),

@@ -37,6 +37,9 @@ struct Run {
     peer: Value,
     snapshot: Value,
     events: Vec<Value>,
+    /// What pymavlink reads back from masc's flight log: (src system, src
+    /// component, message type) counts.
+    tlog: Value,
 }
 
 fn terminate(child: &mut Child) {
@@ -73,6 +76,8 @@ fn fly(flavour: &str, duration_s: f64, extra: &[&str], foreign: bool) -> Run {
         .arg(&snapshot)
         .arg("--events")
         .arg(&events)
+        .arg("--tlog-dir")
+        .arg(dir.join("tlog"))
         .args(extra)
         .stdin(Stdio::null())
         .stdout(Stdio::null())
@@ -104,10 +109,38 @@ fn fly(flavour: &str, duration_s: f64, extra: &[&str], foreign: bool) -> Run {
         .lines()
         .map(|l| serde_json::from_str(l).expect("event line is JSON"))
         .collect();
+    // The flight log, read back by pymavlink's own tlog reader.
+    let script = r#"
+import glob, json, sys
+from pymavlink import mavutil
+counts = {}
+for f in sorted(glob.glob(sys.argv[1] + "/*.tlog")):
+    m = mavutil.mavlink_connection(f, dialect="ardupilotmega")
+    while True:
+        msg = m.recv_match()
+        if msg is None:
+            break
+        k = "%d/%d/%s" % (msg.get_srcSystem(), msg.get_srcComponent(), msg.get_type())
+        counts[k] = counts.get(k, 0) + 1
+print(json.dumps(counts))
+"#;
+    let out = Command::new(python())
+        .arg("-c")
+        .arg(script)
+        .arg(dir.join("tlog"))
+        .output()
+        .expect("pymavlink reads the tlog");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let tlog: Value = serde_json::from_slice(&out.stdout).expect("counts");
     let run = Run {
         peer: read(&peer_out),
         snapshot: read(&snapshot),
         events,
+        tlog,
     };
     let _ = std::fs::remove_dir_all(&dir);
     run
@@ -289,6 +322,16 @@ fn ardupilot_flavoured_pymavlink_peer() {
     // ATTITUDE, GLOBAL_POSITION_INT, VFR_HUD, RAW_IMU, RPM, WIND.
     check_what_masc_sent(&run, &[30, 33, 74, 27, 226, 168], &[105]);
     check_state(&run, false);
+    // The flight log holds both directions, readable by pymavlink.
+    let count = |k: &str| run.tlog[k].as_u64().unwrap_or(0);
+    assert!(count("1/191/HEARTBEAT") >= 3, "{}", run.tlog);
+    assert!(count("1/191/COMMAND_LONG") >= 6, "{}", run.tlog);
+    assert!(count("1/1/ATTITUDE") > 40, "{}", run.tlog);
+    assert!(
+        count("2/1/HEARTBEAT") >= 1,
+        "foreign frames are logged too: {}",
+        run.tlog
+    );
     // The second vehicle (system 2) never reached the state.
     let foreign = run.snapshot["peer"]["foreign_frames"].as_u64().unwrap();
     assert!(foreign > 20, "system 2 frames ignored: {foreign}");

@@ -33,6 +33,8 @@ pub struct Frame {
     /// MAVLink 2 signature present (verified only where signing is configured).
     pub signed: bool,
     pub message: MavMessage,
+    /// The frame's bytes as received (for the flight log).
+    pub raw: Vec<u8>,
 }
 
 /// What the decoder saw, by kind. Monotonic counters.
@@ -195,6 +197,7 @@ impl FrameDecoder {
             Ok(message) => Scan::Consumed(
                 frame_len,
                 Some(Frame {
+                    raw: b[..frame_len].to_vec(),
                     version,
                     sequence,
                     source: ComponentAddr {

@@ -208,6 +208,7 @@ mod tests {
                 component: ComponentId(component),
             },
             signed: false,
+            raw: Vec::new(),
             message: MavMessage::HEARTBEAT(HEARTBEAT_DATA {
                 custom_mode: 0,
                 mavtype,

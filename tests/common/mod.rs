@@ -28,6 +28,7 @@ pub fn from(system: u8, component: u8, message: MavMessage) -> Frame {
             component: ComponentId(component),
         },
         signed: false,
+        raw: Vec::new(),
         message,
     }
 }
