@@ -10,14 +10,10 @@ use masc::link::tlog::TlogReader;
 use masc::link::MavMessage;
 use masc::params::{AircraftProfile, DaemonParams, SiteSet};
 
-fn replay(file: &str, overrides: &[(&str, &str)], sites: Option<&str>) -> Vec<Event> {
-    let over: Vec<(String, String)> = overrides
-        .iter()
-        .map(|(k, v)| (k.to_string(), v.to_string()))
-        .collect();
+fn replay(params: &str, file: &str, sites: Option<&str>) -> Vec<Event> {
     let p = DaemonParams::load_with_env(
-        &common::root().join("params/masc.toml"),
-        &over,
+        &common::root().join("params").join(params),
+        &[],
         std::iter::empty(),
     )
     .unwrap();
@@ -32,12 +28,9 @@ fn first(events: &[Event], kind: &str) -> Option<Event> {
     events.iter().find(|e| e.event == kind).cloned()
 }
 
-const ARDUPLANE: &[(&str, &str)] = &[("planner.aircraft", "arduplane-sitl")];
-/// PX4 SIH's throttle is SERVO 4 with 900 µs for stopped: VFR_HUD is simpler.
-const PX4: &[(&str, &str)] = &[
-    ("planner.aircraft", "px4-sih"),
-    ("telemetry.throttle_servo_channel", "0"),
-];
+/// The shipped daemon parameters for each autopilot.
+const ARDUPLANE: &str = "arduplane-sitl.toml";
+const PX4: &str = "px4-sitl.toml";
 /// SIM_ENGINE_FAIL in the ArduPlane recordings, vehicle time.
 const ARDUPLANE_CUT_S: f64 = 126.064;
 
@@ -60,8 +53,8 @@ fn px4_cut_vehicle_s(file: &str, wall_us: u64) -> f64 {
 #[test]
 fn arduplane_engine_failure_is_declared_within_a_second() {
     let ev = replay(
-        "arduplane-sitl/engine-failure.tlog",
         ARDUPLANE,
+        "arduplane-sitl/engine-failure.tlog",
         Some("arduplane-sitl-cmac.toml"),
     );
     let f = first(&ev, "engine_failure").expect("declared");
@@ -78,7 +71,7 @@ fn arduplane_engine_failure_is_declared_within_a_second() {
 
 #[test]
 fn arduplane_failure_then_recovery() {
-    let ev = replay("arduplane-sitl/failure-recovery.tlog", ARDUPLANE, None);
+    let ev = replay(ARDUPLANE, "arduplane-sitl/failure-recovery.tlog", None);
     let f = first(&ev, "engine_failure").expect("declared");
     let r = first(&ev, "engine_recovered").expect("recovered");
     assert!(f.t_s.unwrap() - ARDUPLANE_CUT_S <= 1.0);
@@ -92,7 +85,7 @@ fn arduplane_failure_then_recovery() {
 
 #[test]
 fn arduplane_throttle_chop_is_not_a_failure() {
-    let ev = replay("arduplane-sitl/throttle-chop.tlog", ARDUPLANE, None);
+    let ev = replay(ARDUPLANE, "arduplane-sitl/throttle-chop.tlog", None);
     assert!(
         ev.iter().all(|e| !e.event.starts_with("engine_")),
         "{:?}",
@@ -102,7 +95,7 @@ fn arduplane_throttle_chop_is_not_a_failure() {
 
 #[test]
 fn px4_thrust_cut_without_rpm_is_declared_within_three_seconds() {
-    let ev = replay("px4-sih/thrust-cut.tlog", PX4, Some("px4-sitl-home.toml"));
+    let ev = replay(PX4, "px4-sih/thrust-cut.tlog", Some("px4-sitl-home.toml"));
     assert!(
         first(&ev, "degraded_sensing").is_some(),
         "the missing RPM source is said"
@@ -121,7 +114,7 @@ fn px4_thrust_cut_without_rpm_is_declared_within_three_seconds() {
 
 #[test]
 fn px4_throttle_limit_is_not_a_failure() {
-    let ev = replay("px4-sih/throttle-limit.tlog", PX4, None);
+    let ev = replay(PX4, "px4-sih/throttle-limit.tlog", None);
     assert!(
         first(&ev, "engine_failure").is_none(),
         "{:?}",
