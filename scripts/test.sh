@@ -15,9 +15,21 @@ echo "== cargo fmt --check"
 cargo fmt --all -- --check
 echo "== cargo clippy"
 cargo clippy --workspace --all-targets --locked -- -D warnings
+# The systemd unit, where Debian's systemd package provides the verifier;
+# checked against the binary just built (the installed path may not exist here).
+if command -v systemd-analyze >/dev/null 2>&1; then
+  echo "== systemd-analyze verify systemd/masc.service"
+  unit_dir=$(mktemp -d)
+  sed "s#/usr/local/bin/masc#$PWD/target/debug/masc#" systemd/masc.service > "$unit_dir/masc.service"
+  [ -x target/debug/masc ] || cargo build --locked --bin masc
+  systemd-analyze verify "$unit_dir/masc.service"
+  rm -rf "$unit_dir"
+fi
+
 echo "== tests"
 if cargo nextest --version >/dev/null 2>&1; then
   cargo nextest run --workspace --locked --no-fail-fast
 else
   cargo test --workspace --locked --no-fail-fast
 fi
+

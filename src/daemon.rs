@@ -449,6 +449,22 @@ pub async fn run(
     let mut report = tokio::time::interval(REPORT_PERIOD);
     report.set_missed_tick_behavior(MissedTickBehavior::Delay);
     let mut reports: u64 = 0;
+    // systemd (Type=notify): ready once the loop runs; the watchdog is pinged
+    // from this loop only, so a hung loop stops the pings and gets restarted.
+    // Both are no-ops outside systemd.
+    let _ = sd_notify::notify(
+        false,
+        &[
+            sd_notify::NotifyState::Ready,
+            sd_notify::NotifyState::Status("monitoring"),
+        ],
+    );
+    let mut watchdog_usec = 0u64;
+    let mut watchdog = sd_notify::watchdog_enabled(false, &mut watchdog_usec).then(|| {
+        let mut w = tokio::time::interval(Duration::from_micros((watchdog_usec / 2).max(1000)));
+        w.set_missed_tick_behavior(MissedTickBehavior::Delay);
+        w
+    });
     tokio::pin!(shutdown);
     loop {
         let out = tokio::select! {
@@ -461,6 +477,10 @@ pub async fn run(
                 None => break,
             },
             _ = heartbeat.tick() => vec![session.heartbeat()],
+            _ = async { match watchdog.as_mut() { Some(w) => { w.tick().await; } None => std::future::pending::<()>().await } } => {
+                let _ = sd_notify::notify(false, &[sd_notify::NotifyState::Watchdog]);
+                Vec::new()
+            }
             _ = poll.tick() => session.on_tick(Instant::now()),
             _ = report.tick() => {
                 reports += 1;
@@ -495,6 +515,7 @@ pub async fn run(
             }
         }
     }
+    let _ = sd_notify::notify(false, &[sd_notify::NotifyState::Stopping]);
     write_snapshot(&outputs, &session, &link.stats());
     if let Some(t) = outputs.tlog.as_mut() {
         if let Err(e) = t.flush() {
