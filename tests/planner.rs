@@ -208,18 +208,8 @@ fn wind_samples_at_their_coarser_step_agree_with_the_planner_step() {
         for c in masc::sim::candidates(&sc) {
             for w in masc::planner::wind_samples(weather.mean_ne_mps(start.height_m), 16) {
                 let lands = |s: &Setup| {
-                    let f = masc::planner::fly(
-                        s,
-                        &start,
-                        c.runway,
-                        &mut |_| w,
-                        &mut |_, _, _| masc::model::weather::WindSample {
-                            ne_mps: w,
-                            up_mps: 0.0,
-                        },
-                        start.t_s + 1800.0,
-                        f64::INFINITY,
-                    );
+                    let f =
+                        masc::planner::fly_steady(s, &start, c.runway, w, 1800.0, f64::INFINITY);
                     masc::planner::judge(s, &f, &c.runway).is_none()
                 };
                 total += 1;
@@ -257,18 +247,7 @@ fn the_reach_bound_never_prunes_a_site_that_can_be_reached() {
         for w in [[0.0, 0.0], [8.0 * a.cos(), 8.0 * a.sin()], [-8.0, 3.0]] {
             if masc::planner::beyond_reach(&setup, &start, w, &runway) {
                 pruned += 1;
-                let f = masc::planner::fly(
-                    &setup,
-                    &start,
-                    runway,
-                    &mut |_| w,
-                    &mut |_, _, _| masc::model::weather::WindSample {
-                        ne_mps: w,
-                        up_mps: 0.0,
-                    },
-                    start.t_s + 1800.0,
-                    f64::INFINITY,
-                );
+                let f = masc::planner::fly_steady(&setup, &start, runway, w, 1800.0, f64::INFINITY);
                 assert!(
                     masc::planner::judge(&setup, &f, &runway).is_some(),
                     "pruned but reachable: {runway:?} in {w:?}"

@@ -322,12 +322,29 @@ impl Plan {
     }
 }
 
-/// The steady wind of the planner, at every height.
-fn steady(wind: [f64; 2]) -> impl FnMut(f64, f64, f64) -> WindSample {
-    move |_, _, _| WindSample {
+/// [`fly`] in the planner's steady `wind`, known exactly, for up to
+/// `max_s` from the start.
+pub fn fly_steady(
+    setup: &Setup,
+    start: &GliderState,
+    runway: Runway,
+    wind: [f64; 2],
+    max_s: f64,
+    record_every_s: f64,
+) -> Flight {
+    let mut plant = move |_, _, _| WindSample {
         ne_mps: wind,
         up_mps: 0.0,
-    }
+    };
+    fly(
+        setup,
+        start,
+        runway,
+        &mut |_| wind,
+        &mut plant,
+        start.t_s + max_s,
+        record_every_s,
+    )
 }
 
 /// Evaluates one site from `start` in the steady `wind` (north/east, m/s).
@@ -338,14 +355,12 @@ pub fn evaluate(
     c: &Candidate,
 ) -> SiteEvaluation {
     let t0 = Instant::now();
-    let t_max = start.t_s + setup.max_glide_time_s;
-    let flight = fly(
+    let flight = fly_steady(
         setup,
         start,
         c.runway,
-        &mut |_| wind,
-        &mut steady(wind),
-        t_max,
+        wind,
+        setup.max_glide_time_s,
         setup.record_every_s,
     );
     let verdict = judge(setup, &flight, &c.runway);
@@ -357,13 +372,12 @@ pub fn evaluate(
                 if beyond_reach(setup, start, *w, &c.runway) {
                     return false;
                 }
-                let f = fly(
+                let f = fly_steady(
                     &sampler,
                     start,
                     c.runway,
-                    &mut |_| *w,
-                    &mut steady(*w),
-                    t_max,
+                    *w,
+                    setup.max_glide_time_s,
                     f64::INFINITY,
                 );
                 judge(&sampler, &f, &c.runway).is_none()
