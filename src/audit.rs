@@ -2,10 +2,8 @@
 //! → (on a failure) the engine-out model and a plan over the candidate sites.
 //! Shared by `masc run` and `masc replay`; pure apart from its inputs.
 
-use nalgebra::Vector2;
 use serde_json::json;
 
-use crate::guidance::Runway;
 use crate::model::GliderState;
 use crate::monitor::feed::MonitorFeed;
 use crate::monitor::{EngineExpectation, Health, Monitor, SensorNotice, Transition};
@@ -150,20 +148,7 @@ impl Audit {
         let candidates: Vec<Candidate> = sites
             .sites
             .iter()
-            .map(|s| {
-                let t = s.threshold_local(&frame, file_frame.as_ref());
-                Candidate {
-                    name: s.name.clone(),
-                    runway: Runway {
-                        threshold_ne_m: Vector2::new(t.north_m, t.east_m),
-                        height_m: t.height_m,
-                        heading_rad: s.runway_heading_rad,
-                        length_m: s.length_m,
-                        width_m: s.width_m,
-                    },
-                    cost_s: s.cost_s,
-                }
-            })
+            .map(|s| Candidate::from_site(s, &frame, file_frame.as_ref()))
             .collect();
         let setup = Setup::engine_out(&self.params, &self.profile, origin.alt_m);
         let vel = state

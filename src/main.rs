@@ -356,10 +356,7 @@ fn load_scenario_setup(
     let p = DaemonParams::load(params, &[])?;
     let scenario = Scenario::load(scenario)?;
     // The scenario names its aircraft; the profile lives beside the parameters.
-    let profile_path = p
-        .base_dir()
-        .join("aircraft")
-        .join(format!("{}.toml", scenario.aircraft));
+    let profile_path = p.profile_path(&scenario.aircraft);
     let profile = AircraftProfile::load(&profile_path)?;
     let setup = masc::planner::Setup::engine_out(&p, &profile, scenario.origin.alt_m);
     Ok((setup, scenario, profile))

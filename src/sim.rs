@@ -2,7 +2,6 @@
 //! (`masc plan`) and the closed loop on the built-in model (`masc sim`),
 //! through the same guidance, control and planner modules the daemon uses.
 
-use nalgebra::Vector2;
 use serde::Serialize;
 
 use crate::guidance::{Phase, Runway};
@@ -19,20 +18,7 @@ pub fn candidates(scenario: &Scenario) -> Vec<Candidate> {
     scenario
         .sites()
         .iter()
-        .map(|site| {
-            let t = site.threshold_local(&frame, Some(&frame));
-            Candidate {
-                name: site.name.clone(),
-                runway: Runway {
-                    threshold_ne_m: Vector2::new(t.north_m, t.east_m),
-                    height_m: t.height_m,
-                    heading_rad: site.runway_heading_rad,
-                    length_m: site.length_m,
-                    width_m: site.width_m,
-                },
-                cost_s: site.cost_s,
-            }
-        })
+        .map(|site| Candidate::from_site(site, &frame, Some(&frame)))
         .collect()
 }
 

@@ -17,12 +17,7 @@ fn setup_for(scenario: &Scenario) -> (Setup, AircraftProfile) {
     } else {
         common::params()
     };
-    let profile = AircraftProfile::load(
-        &p.base_dir()
-            .join("aircraft")
-            .join(format!("{}.toml", scenario.aircraft)),
-    )
-    .unwrap();
+    let profile = AircraftProfile::load(&p.profile_path(&scenario.aircraft)).unwrap();
     (
         Setup::engine_out(&p, &profile, scenario.origin.alt_m),
         profile,

@@ -245,7 +245,12 @@ impl LandingGeometry {
     /// Height needed at `p` on the circle to follow it to U' and fly the
     /// shortest pattern from there.
     pub fn height_needed_on_circle(&self, p: Vector2<f64>) -> f64 {
-        self.cutoff_height_m + self.arc_to_downwind(p) * self.loiter_radius_m * self.loiter_slope
+        self.height_needed_for_arc(self.arc_to_downwind(p))
+    }
+
+    /// Height needed with `arc_rad` of the circle still to fly to U'.
+    pub fn height_needed_for_arc(&self, arc_rad: f64) -> f64 {
+        self.cutoff_height_m + arc_rad * self.loiter_radius_m * self.loiter_slope
     }
 
     /// Height needed at `p` to glide straight to U and fly the shortest final,
@@ -431,7 +436,7 @@ impl Guidance {
         }
         if self.phase == Phase::Loiter {
             let arc = g.arc_to_downwind(p);
-            let need_on_circle = g.cutoff_height_m + arc * g.loiter_radius_m * g.loiter_slope;
+            let need_on_circle = g.height_needed_for_arc(arc);
             let window = (self.cfg.lookahead_m / g.loiter_radius_m).clamp(0.05, 0.5);
             if arc > std::f64::consts::PI {
                 self.decided_this_pass = false;

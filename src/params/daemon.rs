@@ -198,9 +198,15 @@ impl DaemonParams {
 
     /// Path of the aircraft profile this file names.
     pub fn aircraft_path(&self) -> PathBuf {
+        self.profile_path(&self.planner.aircraft)
+    }
+
+    /// Path of the profile `name`: `aircraft/<name>.toml` next to this file
+    /// (a scenario names its own aircraft).
+    pub fn profile_path(&self, name: &str) -> PathBuf {
         self.base_dir()
             .join("aircraft")
-            .join(format!("{}.toml", self.planner.aircraft))
+            .join(format!("{name}.toml"))
     }
 
     /// Path of the sites file, if one is named.

@@ -289,6 +289,29 @@ pub struct Candidate {
     pub cost_s: f64,
 }
 
+impl Candidate {
+    /// The site's runway in `frame`; `file_frame` is the frame of the file
+    /// that defined it (needed for local sites).
+    pub fn from_site(
+        site: &crate::params::Site,
+        frame: &crate::geo::LocalFrame,
+        file_frame: Option<&crate::geo::LocalFrame>,
+    ) -> Self {
+        let t = site.threshold_local(frame, file_frame);
+        Self {
+            name: site.name.clone(),
+            runway: Runway {
+                threshold_ne_m: Vector2::new(t.north_m, t.east_m),
+                height_m: t.height_m,
+                heading_rad: site.runway_heading_rad,
+                length_m: site.length_m,
+                width_m: site.width_m,
+            },
+            cost_s: site.cost_s,
+        }
+    }
+}
+
 /// The planner's verdict on one site.
 #[derive(Debug, Clone, Serialize)]
 pub struct SiteEvaluation {

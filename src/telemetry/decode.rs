@@ -157,8 +157,9 @@ impl TelemetryDecoder {
         self.state.t_s.unwrap_or(0.0)
     }
 
-    /// Advances the vehicle clock; `false` if the sample is out of order.
-    fn clock(&mut self, t_s: f64) -> bool {
+    /// Advances the vehicle clock (older samples are refused field by
+    /// field in [`Self::store`]).
+    fn clock(&mut self, t_s: f64) {
         match self.state.t_s {
             Some(prev) if t_s < prev - REBOOT_BACKSTEP_S => {
                 // The autopilot rebooted: nothing we hold describes it any more.
@@ -173,15 +174,12 @@ impl TelemetryDecoder {
                     ..VehicleState::default()
                 };
                 self.state.t_s = Some(t_s);
-                true
             }
             Some(prev) => {
                 self.state.t_s = Some(prev.max(t_s));
-                true
             }
             None => {
                 self.state.t_s = Some(t_s);
-                true
             }
         }
     }
