@@ -17,6 +17,7 @@ use tokio::sync::mpsc;
 use tokio::time::{Instant, MissedTickBehavior};
 
 use crate::audit::Audit;
+use crate::executive::{Executive, PlanJob, PlanResult};
 use crate::link::intervals::{IntervalEvent, IntervalManager};
 use crate::link::peer::{PeerEvent, Verdict};
 use crate::link::tlog::TlogWriter;
@@ -29,6 +30,8 @@ use crate::telemetry::{TelemetryDecoder, TelemetryEvent, VehicleState};
 
 /// How often timers (heartbeat loss, interval requests) are polled.
 const POLL_PERIOD: Duration = Duration::from_millis(100);
+/// Time the writer task gets to send the hand-back before the loop ends.
+const SHUTDOWN_FLUSH: Duration = Duration::from_millis(200);
 /// How often the state is logged and the snapshot rewritten.
 const REPORT_PERIOD: Duration = Duration::from_secs(1);
 /// Link health goes to the log this often.
@@ -60,10 +63,17 @@ pub struct Session {
     peer: PeerTracker,
     intervals: Option<IntervalManager>,
     telemetry: Option<TelemetryDecoder>,
-    /// Engine monitor and planner; `None` when no aircraft profile was given.
+    /// Engine monitor; `None` when no aircraft profile was given.
     audit: Option<Audit>,
-    /// Kept until discovery builds the audit.
+    /// Planning, takeover, streaming, hand-back; built with the audit.
+    executive: Option<Executive>,
+    /// Kept until discovery builds the audit and the executive.
     aircraft: Option<(AircraftProfile, Option<SiteSet>)>,
+    /// Plans run inside `on_frame` (tests, replay) or are handed out by
+    /// [`Session::take_plan_job`] to run off the loop ([`run`]).
+    plan_inline: bool,
+    /// Frames waiting to be sent (the executive's output between calls).
+    outbox: Vec<Vec<u8>>,
     events: Vec<Event>,
 }
 
@@ -93,9 +103,78 @@ impl Session {
             intervals: None,
             telemetry: None,
             audit: None,
+            executive: None,
             aircraft: None,
+            plan_inline: true,
+            outbox: Vec::new(),
             events: Vec::new(),
             params,
+        }
+    }
+
+    /// Hands plans out through [`Session::take_plan_job`] instead of
+    /// computing them inside `on_frame`.
+    pub fn plan_in_background(&mut self) {
+        self.plan_inline = false;
+    }
+
+    /// A plan to run; give its result to [`Session::on_plan`].
+    pub fn take_plan_job(&mut self) -> Option<PlanJob> {
+        self.executive.as_mut().and_then(Executive::take_plan_job)
+    }
+
+    /// A finished plan; returns frames to send.
+    pub fn on_plan(&mut self, result: PlanResult, now: Instant) -> Vec<Vec<u8>> {
+        if let (Some(ex), Some(tel)) = (self.executive.as_mut(), self.telemetry.as_ref()) {
+            ex.on_plan(result, tel.state(), now);
+        }
+        self.collect_executive(now);
+        std::mem::take(&mut self.outbox)
+    }
+
+    pub fn executive(&self) -> Option<&Executive> {
+        self.executive.as_ref()
+    }
+
+    /// The daemon is stopping: hand back cleanly if commanding; returns the
+    /// frames to send before the link closes.
+    pub fn shutdown(&mut self, now: Instant) -> Vec<Vec<u8>> {
+        if let Some(ex) = self.executive.as_mut() {
+            ex.shutdown();
+        }
+        self.collect_executive(now);
+        std::mem::take(&mut self.outbox)
+    }
+
+    /// Encodes what the executive wants sent, records its notes, and runs
+    /// its plan job here when planning inline.
+    fn collect_executive(&mut self, now: Instant) {
+        let Some(ex) = self.executive.as_mut() else {
+            return;
+        };
+        loop {
+            ex.poll_ground(now);
+            for m in ex.drain_messages() {
+                self.outbox.push(self.encoder.encode(&m));
+            }
+            let t_s = self.telemetry.as_ref().and_then(|t| t.state().t_s);
+            for (kind, fields) in ex.drain_notes() {
+                self.events.push(Event {
+                    t_s,
+                    event: kind,
+                    detail: detail(fields),
+                });
+            }
+            if !self.plan_inline {
+                break;
+            }
+            let Some(job) = ex.take_plan_job() else {
+                break;
+            };
+            let result = job.run();
+            if let Some(tel) = self.telemetry.as_ref() {
+                ex.on_plan(result, tel.state(), now);
+            }
         }
     }
 
@@ -150,9 +229,16 @@ impl Session {
         if verdict == Verdict::Ignored {
             return Vec::new();
         }
+        let ack_for_us = match &frame.message {
+            // target 0 (or an old MAVLink 1 ACK without targets) is a broadcast.
+            MavMessage::COMMAND_ACK(ack) => (ack.target_system == 0
+                || ack.target_system == self.params.link.system_id)
+                .then_some(ack),
+            _ => None,
+        };
         if let Some(im) = self.intervals.as_mut() {
             im.on_message(frame.message.message_id());
-            if let MavMessage::COMMAND_ACK(ack) = &frame.message {
+            if let Some(ack) = ack_for_us {
                 if let Some(e) = im.on_ack(ack) {
                     self.on_interval_event(e);
                 }
@@ -165,8 +251,11 @@ impl Session {
                 self.on_telemetry_event(e, now);
             }
         }
+        let mut transition = None;
         if let (Some(audit), Some(tel)) = (self.audit.as_mut(), self.telemetry.as_ref()) {
-            for (kind, fields) in audit.on_state(tel.state()) {
+            let (notes, tr) = audit.on_state(tel.state());
+            transition = tr;
+            for (kind, fields) in notes {
                 self.events.push(Event {
                     t_s: tel.state().t_s,
                     event: kind,
@@ -174,7 +263,37 @@ impl Session {
                 });
             }
         }
-        self.poll_intervals(now)
+        if let (Some(ex), Some(tel)) = (self.executive.as_mut(), self.telemetry.as_ref()) {
+            let state = tel.state();
+            match &frame.message {
+                MavMessage::HEARTBEAT(_) => {
+                    if let Some(m) = &state.mode {
+                        ex.on_heartbeat(m.value.custom_mode, &m.value.name);
+                    }
+                }
+                MavMessage::COMMAND_ACK(_) => {
+                    if let Some(ack) = ack_for_us {
+                        ex.on_ack(ack, now);
+                    }
+                }
+                _ => {}
+            }
+            if let Some(tr) = &transition {
+                ex.on_engine(tr, state);
+            }
+            if matches!(
+                frame.message,
+                MavMessage::ATTITUDE(_)
+                    | MavMessage::ATTITUDE_QUATERNION(_)
+                    | MavMessage::GLOBAL_POSITION_INT(_)
+            ) {
+                ex.on_clock(state, now);
+            }
+        }
+        self.collect_executive(now);
+        let mut out = std::mem::take(&mut self.outbox);
+        out.extend(self.poll_intervals(now));
+        out
     }
 
     /// Advances timers; returns frames to send.
@@ -182,7 +301,13 @@ impl Session {
         if let Some(e) = self.peer.poll(now) {
             self.on_peer_event(e, now);
         }
-        self.poll_intervals(now)
+        if let Some(ex) = self.executive.as_mut() {
+            ex.on_tick(now);
+        }
+        self.collect_executive(now);
+        let mut out = std::mem::take(&mut self.outbox);
+        out.extend(self.poll_intervals(now));
+        out
     }
 
     fn poll_intervals(&mut self, now: Instant) -> Vec<Vec<u8>> {
@@ -214,7 +339,14 @@ impl Session {
                 ));
                 self.telemetry = Some(TelemetryDecoder::new(ap.flavour, &self.params.telemetry));
                 if let Some((profile, sites)) = self.aircraft.take() {
-                    self.audit = Some(Audit::new(self.params.clone(), profile, sites));
+                    self.audit = Some(Audit::new(self.params.clone(), &profile));
+                    self.executive = Some(Executive::new(
+                        self.params.clone(),
+                        profile,
+                        sites,
+                        ap.flavour,
+                        ap.addr,
+                    ));
                 }
                 self.emit(
                     "connected",
@@ -235,6 +367,9 @@ impl Session {
                     "link_lost",
                     json!({ "silent_for_s": silent_for.as_secs_f64() }),
                 );
+                if let Some(ex) = self.executive.as_mut() {
+                    ex.on_link_lost();
+                }
             }
             PeerEvent::HeartbeatRegained { silent_for } => {
                 tracing::info!(
@@ -348,6 +483,7 @@ impl Session {
             "streams": self.intervals.as_ref().map(IntervalManager::health),
             "state": self.state().map(VehicleState::to_json),
             "engine": self.audit.as_ref().map(Audit::health),
+            "executive": self.executive.as_ref().map(Executive::status),
         })
     }
 
@@ -465,10 +601,15 @@ pub async fn run(
         w.set_missed_tick_behavior(MissedTickBehavior::Delay);
         w
     });
+    // Plans take tens to hundreds of milliseconds: they run on the blocking
+    // pool while the loop keeps streaming; results come back here.
+    session.plan_in_background();
+    let (plans_tx, mut plans_rx) = mpsc::unbounded_channel::<PlanResult>();
     tokio::pin!(shutdown);
     loop {
         let out = tokio::select! {
             () = &mut shutdown => break,
+            Some(result) = plans_rx.recv() => session.on_plan(result, Instant::now()),
             frame = link.frames.recv() => match frame {
                 Some(f) => {
                     log_frame(&mut outputs.tlog, &f.raw);
@@ -500,20 +641,26 @@ pub async fn run(
             log_frame(&mut outputs.tlog, &bytes);
             link.send(bytes);
         }
-        for e in session.drain_events() {
-            if let Some(f) = events_file.as_mut() {
-                if let Err(err) = serde_json::to_writer(&mut *f, &e)
-                    .map_err(std::io::Error::from)
-                    .and_then(|()| f.write_all(b"\n"))
-                {
-                    tracing::error!(error = %err, "cannot write the events file");
-                }
-            }
-            if let Some(tx) = &outputs.events_tx {
-                // A test that stopped listening is not the daemon's problem.
-                let _ = tx.send(e);
-            }
+        if let Some(job) = session.take_plan_job() {
+            let tx = plans_tx.clone();
+            tokio::task::spawn_blocking(move || {
+                // The loop may have ended: then nobody needs the plan.
+                let _ = tx.send(job.run());
+            });
         }
+        write_events(&mut session, &mut events_file, &outputs);
+    }
+    // A clean hand-back (the autopilot gets its old mode back) before the
+    // link goes; the writer task gets a moment to put it on the wire.
+    let last = session.shutdown(Instant::now());
+    let handing_back = !last.is_empty();
+    for bytes in last {
+        log_frame(&mut outputs.tlog, &bytes);
+        link.send(bytes);
+    }
+    write_events(&mut session, &mut events_file, &outputs);
+    if handing_back {
+        tokio::time::sleep(SHUTDOWN_FLUSH).await;
     }
     let _ = sd_notify::notify(false, &[sd_notify::NotifyState::Stopping]);
     write_snapshot(&outputs, &session, &link.stats());
@@ -523,6 +670,24 @@ pub async fn run(
         }
     }
     Ok(())
+}
+
+/// Appends the session's new events to the events file and the observers.
+fn write_events(session: &mut Session, events_file: &mut Option<File>, outputs: &Outputs) {
+    for e in session.drain_events() {
+        if let Some(f) = events_file.as_mut() {
+            if let Err(err) = serde_json::to_writer(&mut *f, &e)
+                .map_err(std::io::Error::from)
+                .and_then(|()| f.write_all(b"\n"))
+            {
+                tracing::error!(error = %err, "cannot write the events file");
+            }
+        }
+        if let Some(tx) = &outputs.events_tx {
+            // A test that stopped listening is not the daemon's problem.
+            let _ = tx.send(e);
+        }
+    }
 }
 
 /// Appends a frame to the flight log; a failing log is reported once and

@@ -3,8 +3,8 @@
 //! builder takes the flavour and the tests pin each documented fact.
 
 use mavlink::dialects::ardupilotmega::{
-    AttitudeTargetTypemask, MavCmd, MavFrame, COMMAND_INT_DATA, COMMAND_LONG_DATA,
-    SET_ATTITUDE_TARGET_DATA,
+    AttitudeTargetTypemask, MavCmd, MavFrame, MavSeverity, COMMAND_INT_DATA, COMMAND_LONG_DATA,
+    NAMED_VALUE_FLOAT_DATA, SET_ATTITUDE_TARGET_DATA, STATUSTEXT_DATA,
 };
 use nalgebra::UnitQuaternion;
 
@@ -83,6 +83,62 @@ pub fn set_guided_mode(
         param3: sub,
         ..Default::default()
     }))
+}
+
+/// MAV_CMD_DO_SET_MODE back to a mode read from HEARTBEAT.custom_mode (the
+/// hand-back to the mode the autopilot flew before the takeover). ArduPlane
+/// takes the mode number in param2; PX4 its main mode in param2 and sub mode
+/// in param3.
+pub fn set_mode(
+    flavour: Flavour,
+    to: ComponentAddr,
+    custom_mode: u32,
+    confirmation: u8,
+) -> Option<MavMessage> {
+    let (p2, p3) = match flavour {
+        Flavour::ArduPilot => (custom_mode as f32, 0.0),
+        Flavour::Px4 => (
+            f32::from(crate::telemetry::mode::px4::main_mode(custom_mode)),
+            f32::from(crate::telemetry::mode::px4::sub_mode(custom_mode)),
+        ),
+        Flavour::Other(_) => return None,
+    };
+    Some(MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        target_system: to.system.0,
+        target_component: to.component.0,
+        command: MavCmd::MAV_CMD_DO_SET_MODE,
+        confirmation,
+        param1: 1.0,
+        param2: p2,
+        param3: p3,
+        ..Default::default()
+    }))
+}
+
+/// A STATUSTEXT for the ground station. MAVLink gives it 50 bytes: longer
+/// text is cut at a character boundary, never mid-character.
+pub fn statustext(severity: MavSeverity, text: &str) -> MavMessage {
+    let mut end = text.len().min(STATUSTEXT_MAX_BYTES);
+    while !text.is_char_boundary(end) {
+        end -= 1;
+    }
+    MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+        severity,
+        text: text[..end].into(),
+        ..Default::default()
+    })
+}
+
+/// Bytes in STATUSTEXT.text.
+pub const STATUSTEXT_MAX_BYTES: usize = 50;
+
+/// A NAMED_VALUE_FLOAT (name at most 10 characters) at vehicle time.
+pub fn named_value(name: &str, value: f64, time_boot_ms: u32) -> MavMessage {
+    MavMessage::NAMED_VALUE_FLOAT(NAMED_VALUE_FLOAT_DATA {
+        time_boot_ms,
+        value: value as f32,
+        name: name[..name.len().min(10)].into(),
+    })
 }
 
 /// Whether a HEARTBEAT custom_mode is the guided mode of this autopilot.
@@ -180,6 +236,32 @@ mod tests {
             is_guided_mode(Flavour::Px4, 6 << 16)
                 && !is_guided_mode(Flavour::Px4, (4 << 16) | (3 << 24))
         );
+    }
+
+    #[test]
+    fn hand_back_mode_numbers() {
+        let MavMessage::COMMAND_LONG(c) = set_mode(Flavour::ArduPilot, ap(), 10, 0).unwrap() else {
+            panic!()
+        };
+        assert_eq!((c.param1, c.param2), (1.0, 10.0), "ArduPlane AUTO");
+        // PX4 AUTO.LOITER: main 4, sub 3.
+        let MavMessage::COMMAND_LONG(c) =
+            set_mode(Flavour::Px4, ap(), (4 << 16) | (3 << 24), 0).unwrap()
+        else {
+            panic!()
+        };
+        assert_eq!((c.param2, c.param3), (4.0, 3.0));
+    }
+
+    #[test]
+    fn statustext_is_cut_to_fifty_bytes_on_a_character_boundary() {
+        let long = "MASC: ".to_string() + &"é".repeat(40);
+        let MavMessage::STATUSTEXT(t) = statustext(MavSeverity::MAV_SEVERITY_WARNING, &long) else {
+            panic!()
+        };
+        let text = t.text.to_str().unwrap();
+        assert!(text.len() <= 50 && text.len() >= 49, "{}", text.len());
+        assert!(long.starts_with(text));
     }
 
     #[test]

@@ -61,6 +61,8 @@ pub fn streams_for(flavour: Flavour, t: &TelemetryParams) -> Vec<StreamSpec> {
         s("SYS_STATUS", t.status_rate_hz, false),
         s("EXTENDED_SYS_STATE", t.status_rate_hz, true),
         s("HOME_POSITION", HOME_POSITION_RATE_HZ, true),
+        // The pilot's switches (an RC override switch, if configured).
+        s("RC_CHANNELS", t.status_rate_hz, true),
     ];
     match flavour {
         Flavour::ArduPilot => v.extend([

@@ -20,6 +20,7 @@ pub struct DaemonParams {
     pub guidance: GuidanceParams,
     pub control: ControlParams,
     pub planner: PlannerParams,
+    pub executive: ExecutiveParams,
     /// Where the file was read from; relative paths inside it resolve here.
     #[serde(skip)]
     pub source: PathBuf,
@@ -136,6 +137,40 @@ pub struct PlannerParams {
     pub max_glide_time_s: f64,
     pub selection: SiteSelection,
     pub wind_samples: u32,
+}
+
+/// The executive: when and how the daemon takes and gives back control.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExecutiveParams {
+    /// false = advise only: plan and report, never command.
+    pub take_control: bool,
+    /// PX4: setpoints streamed this long before the OFFBOARD switch, s.
+    pub prime_setpoints_s: f64,
+    /// A mode change not seen in HEARTBEAT within this long is sent again, s.
+    pub mode_confirm_timeout_s: f64,
+    /// Mode-change attempts (refused or unconfirmed) before giving up.
+    pub takeover_attempts: u32,
+    /// While in control, the last target is sent again when telemetry has
+    /// produced none for this long, s (far below the autopilot's timeout).
+    pub stream_gap_max_s: f64,
+    /// Site flown when none is feasible; "" = the one with the best margin.
+    pub fallback_site: String,
+    /// RC channel (1–18) of the pilot's override switch; 0 = none.
+    pub rc_override_channel: u8,
+    /// PWM at or above which that switch means "pilot has control", µs.
+    pub rc_override_pwm_us: f64,
+    /// On a clean hand-back (shutdown, engine recovered) ask the autopilot
+    /// to return to the mode it was in before the takeover.
+    pub restore_mode_on_hand_back: bool,
+    /// Least time between two STATUSTEXTs to the ground station, s.
+    pub statustext_interval_s: f64,
+    /// NAMED_VALUE_FLOAT (margin, phase) period, s.
+    pub named_value_period_s: f64,
+    /// ArduPlane: MAV_CMD_GUIDED_CHANGE_HEADING toward the carrot this often, s.
+    pub heading_command_period_s: f64,
+    /// Below this height above the runway with the sink arrested, landed, m.
+    pub landed_height_m: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -505,6 +540,80 @@ impl DaemonParams {
             7200.0,
         );
         c.range_int("planner.wind_samples", p.wind_samples.into(), "", 1, 256);
+
+        let x = &self.executive;
+        c.range(
+            "executive.prime_setpoints_s",
+            x.prime_setpoints_s,
+            "s",
+            1.0,
+            5.0,
+        );
+        c.range(
+            "executive.mode_confirm_timeout_s",
+            x.mode_confirm_timeout_s,
+            "s",
+            0.5,
+            10.0,
+        );
+        c.range_int(
+            "executive.takeover_attempts",
+            x.takeover_attempts.into(),
+            "",
+            1,
+            20,
+        );
+        // PX4 leaves OFFBOARD 1 s after the last setpoint: the guard must
+        // fire well inside that.
+        c.range(
+            "executive.stream_gap_max_s",
+            x.stream_gap_max_s,
+            "s",
+            0.05,
+            0.5,
+        );
+        c.range_int(
+            "executive.rc_override_channel",
+            x.rc_override_channel.into(),
+            "",
+            0,
+            18,
+        );
+        c.range(
+            "executive.rc_override_pwm_us",
+            x.rc_override_pwm_us,
+            "us",
+            800.0,
+            2200.0,
+        );
+        c.range(
+            "executive.statustext_interval_s",
+            x.statustext_interval_s,
+            "s",
+            0.1,
+            10.0,
+        );
+        c.range(
+            "executive.named_value_period_s",
+            x.named_value_period_s,
+            "s",
+            0.1,
+            10.0,
+        );
+        c.range(
+            "executive.heading_command_period_s",
+            x.heading_command_period_s,
+            "s",
+            0.2,
+            2.5,
+        );
+        c.range(
+            "executive.landed_height_m",
+            x.landed_height_m,
+            "m",
+            0.05,
+            5.0,
+        );
         c.finish()
     }
 }

@@ -415,6 +415,42 @@ impl TelemetryDecoder {
                 }
                 Ok(true)
             }
+            M::RC_CHANNELS(r) => {
+                let mut ch = [
+                    r.chan1_raw,
+                    r.chan2_raw,
+                    r.chan3_raw,
+                    r.chan4_raw,
+                    r.chan5_raw,
+                    r.chan6_raw,
+                    r.chan7_raw,
+                    r.chan8_raw,
+                    r.chan9_raw,
+                    r.chan10_raw,
+                    r.chan11_raw,
+                    r.chan12_raw,
+                    r.chan13_raw,
+                    r.chan14_raw,
+                    r.chan15_raw,
+                    r.chan16_raw,
+                    r.chan17_raw,
+                    r.chan18_raw,
+                ];
+                // Channels beyond chancount, and UINT16_MAX ("unused"), carry nothing.
+                for (i, c) in ch.iter_mut().enumerate() {
+                    if i >= usize::from(r.chancount) || *c == u16::MAX {
+                        *c = 0;
+                    }
+                }
+                let t = f64::from(r.time_boot_ms) / 1000.0;
+                self.clock(t);
+                Ok(Self::store(
+                    &mut self.state.rc_inputs_us,
+                    ch,
+                    t,
+                    &mut self.stats,
+                ))
+            }
             M::EXTENDED_SYS_STATE(e) => {
                 let landed = match e.landed_state {
                     MavLandedState::MAV_LANDED_STATE_ON_GROUND => LandedState::OnGround,

@@ -159,6 +159,8 @@ pub struct VehicleState {
     pub mode: Option<Stamped<FlightMode>>,
     pub landed_state: Option<Stamped<LandedState>>,
     pub home: Option<Stamped<Geodetic>>,
+    /// RC_CHANNELS inputs 1–18, µs (0 = channel not sent); the pilot's switches.
+    pub rc_inputs_us: Option<Stamped<[u16; 18]>>,
     pub battery_voltage_v: Option<Stamped<f64>>,
 }
 
