@@ -1,27 +1,37 @@
-//! `mavlink-bridge`: plays an ArduPilot-flavoured autopilot in front of a
-//! flight simulator (../shared/INTERFACES.md). This release validates its
-//! command line and the scenario; the simulator backends arrive with the
-//! bridge issue.
+//! `mavlink-bridge`: plays an ArduPilot- or PX4-flavoured autopilot in front
+//! of a flight simulator (../shared/INTERFACES.md). The built-in backend is
+//! MASC's own point-mass glider; the JSBSim and X-Plane backends are not
+//! built yet and say so.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::time::Duration;
 
 use clap::{Parser, ValueEnum};
-use masc::link::ConnectionString;
-use masc::params::Scenario;
+use masc::link::transport::{Backoff, Link};
+use masc::link::{ConnectionString, FrameEncoder};
+use masc::params::{AircraftProfile, Scenario};
+use mavlink_bridge::{profile_path, Bridge, BridgeOptions, FaceKind};
+use tokio::time::Instant;
 
-#[derive(Debug, Clone, Copy, ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum Sim {
     Jsbsim,
     Xplane,
     Builtin,
 }
 
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum FaceArg {
+    Ardupilot,
+    Px4,
+}
+
 #[derive(Debug, Parser)]
 #[command(
     name = "mavlink-bridge",
     version,
-    about = "A simulated aircraft behind an ArduPilot-flavoured MAVLink face"
+    about = "A simulated aircraft behind an ArduPilot- or PX4-flavoured MAVLink face"
 )]
 struct Args {
     #[arg(long, value_enum)]
@@ -31,26 +41,174 @@ struct Args {
     /// Where the daemon is, e.g. udpout:127.0.0.1:14550.
     #[arg(long)]
     mavlink: ConnectionString,
+    /// Simulated seconds per wall second.
     #[arg(long, default_value_t = 1.0)]
     speedup: f64,
+    /// Write the run's truth as JSON here.
     #[arg(long)]
     report: Option<PathBuf>,
     #[arg(long)]
     xplane: Option<String>,
+    /// Which autopilot to play.
+    #[arg(long, value_enum, default_value = "ardupilot")]
+    face: FaceArg,
+    /// Directory of aircraft profiles (default: aircraft/ beside the
+    /// scenario's directory, else the repository's params/aircraft).
+    #[arg(long)]
+    aircraft_dir: Option<PathBuf>,
+    /// Gaussian noise on the published attitude, position, airspeed, IMU.
+    #[arg(long)]
+    noise: bool,
+    /// ArduPlane AIRSPEED_MIN, m/s (the bank clamp below it).
+    #[arg(long, default_value_t = 10.0)]
+    airspeed_min: f64,
+    /// ArduPlane STALL_PREVENTION 0: no ±25° clamp below AIRSPEED_MIN.
+    #[arg(long)]
+    no_stall_prevention: bool,
+    /// Start the scenario clock at once instead of waiting for the daemon.
+    #[arg(long)]
+    no_wait: bool,
+    /// Give up waiting for the daemon after this long, s.
+    #[arg(long, default_value_t = 30.0)]
+    wait_timeout: f64,
+    /// Log format: text or json.
+    #[arg(long, default_value = "text")]
+    log_format: String,
 }
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    let scenario = match Scenario::load(&args.scenario) {
-        Ok(s) => s,
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let sub = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr);
+    if args.log_format == "json" {
+        sub.json().init();
+    } else {
+        sub.init();
+    }
+    match run(args) {
+        Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e}");
-            return ExitCode::FAILURE;
+            ExitCode::FAILURE
         }
-    };
-    eprintln!(
-        "error: the {:?} backend is not built yet (bridge issue); scenario `{}` is valid, nothing was flown",
-        args.sim, scenario.name
+    }
+}
+
+fn run(args: Args) -> Result<(), String> {
+    let scenario = Scenario::load(&args.scenario).map_err(|e| e.to_string())?;
+    match args.sim {
+        Sim::Builtin => {}
+        other => {
+            return Err(format!(
+                "the {other:?} backend is not built yet; scenario `{}` is valid, nothing was flown (use --sim builtin)",
+                scenario.name
+            ))
+        }
+    }
+    if !(args.speedup.is_finite() && args.speedup > 0.0 && args.speedup <= 1000.0) {
+        return Err(format!(
+            "--speedup {}: must be in (0, 1000]; 0 (as fast as possible) needs a lock-stepped peer and the daemon is not one",
+            args.speedup
+        ));
+    }
+    let path = profile_path(
+        &args.scenario,
+        &scenario.aircraft,
+        args.aircraft_dir.as_deref(),
     );
-    ExitCode::FAILURE
+    let profile = AircraftProfile::load(&path).map_err(|e| e.to_string())?;
+    let opts = BridgeOptions {
+        face: match args.face {
+            FaceArg::Ardupilot => FaceKind::ArduPlane,
+            FaceArg::Px4 => FaceKind::Px4,
+        },
+        noise: args.noise,
+        airspeed_min_mps: args.airspeed_min,
+        stall_prevention: !args.no_stall_prevention,
+        ..BridgeOptions::default()
+    };
+    let bridge = Bridge::new(scenario, profile, &opts);
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| format!("cannot start the runtime: {e}"))?;
+    let report = rt.block_on(fly(bridge, &args))?;
+    let json = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
+    if let Some(p) = &args.report {
+        std::fs::write(p, &json).map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+    }
+    println!("{json}");
+    Ok(())
+}
+
+async fn fly(mut bridge: Bridge, args: &Args) -> Result<masc::report::RunReport, String> {
+    let backoff = Backoff {
+        min: Duration::from_millis(100),
+        max: Duration::from_secs(2),
+    };
+    let mut link = Link::spawn(args.mavlink.clone(), backoff);
+    let mut enc = FrameEncoder::new(bridge.face.addr());
+    if !args.no_wait {
+        // Heartbeats until the daemon answers: its clock should see the
+        // whole scenario, engine running, before the failure.
+        tracing::info!(mavlink = %args.mavlink, "waiting for the daemon");
+        let deadline = Instant::now() + Duration::from_secs_f64(args.wait_timeout);
+        let mut hb = tokio::time::interval(Duration::from_millis(500));
+        loop {
+            tokio::select! {
+                f = link.frames.recv() => match f {
+                    Some(f) => {
+                        bridge.on_message(&f.message, f.source);
+                        break;
+                    }
+                    None => return Err("the link closed".into()),
+                },
+                _ = hb.tick() => {
+                    for m in bridge.step_heartbeat_only() {
+                        link.send(enc.encode(&m));
+                    }
+                }
+            }
+            if Instant::now() > deadline {
+                return Err(format!(
+                    "no MAVLink peer within {} s on {}",
+                    args.wait_timeout, args.mavlink
+                ));
+            }
+        }
+    }
+    tracing::info!(speedup = args.speedup, "scenario starts");
+    let start = Instant::now();
+    let step = Duration::from_secs_f64(mavlink_bridge::plant::STEP_S / args.speedup);
+    let mut next = start;
+    let mut last_log_s = -10.0;
+    while !bridge.finished() {
+        while let Ok(f) = link.frames.try_recv() {
+            bridge.on_message(&f.message, f.source);
+        }
+        for m in bridge.step() {
+            link.send(enc.encode(&m));
+        }
+        if bridge.t_s() - last_log_s >= 10.0 {
+            last_log_s = bridge.t_s();
+            let t = bridge.truth();
+            tracing::info!(t_s = bridge.t_s(), mode = %bridge.face.mode_name(), height_m = t.height_m, airspeed_mps = t.airspeed_mps, "bridge");
+        }
+        next += step;
+        let now = Instant::now();
+        if next > now {
+            tokio::time::sleep_until(next).await;
+        } else if now - next > Duration::from_millis(500) {
+            // Far behind (a slow machine): do not try to catch up in a burst.
+            next = now;
+        }
+    }
+    // A moment for the last frames to leave.
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    let r = bridge.report();
+    tracing::info!(outcome = ?r.outcome, site = ?r.site, "run complete");
+    Ok(r)
 }

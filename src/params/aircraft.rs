@@ -37,6 +37,8 @@ pub struct EngineModel {
     pub full_throttle_rpm: f64,
     /// Body-x specific force in level cruise, m/s² (small, positive or negative).
     pub cruise_accel_x_mps2: f64,
+    /// Time constant of the RPM decay after a failure (the bridge's plant).
+    pub spin_down_time_constant_s: f64,
 }
 
 /// The engine-out glide: best-glide speed and either a constant glide ratio
@@ -55,6 +57,9 @@ pub struct GlideModel {
     pub stall_speed_mps: f64,
     /// Pitch attitude at best glide, wings level: the pitch loop's feed-forward.
     pub best_glide_pitch_deg: f64,
+    /// Angle of attack above zero lift at best glide (C_L / C_Lα): how pitch
+    /// attitude maps to airspeed in the bridge's built-in plant.
+    pub best_glide_lift_alpha_deg: f64,
     /// Lowest airspeed the autopilot can still hold; defaults to the stall speed.
     pub min_controllable_airspeed_mps: Option<f64>,
 }
@@ -78,6 +83,9 @@ pub struct Dynamics {
     pub airspeed_time_constant_s: f64,
     /// Turn radius the guidance plans with, at best glide.
     pub turn_radius_m: f64,
+    /// Dead time before the bank starts to follow a new target (the
+    /// bridge's plant; the planner folds it into the lag).
+    pub roll_dead_time_s: f64,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -150,7 +158,22 @@ impl AircraftProfile {
             3.0,
         );
 
+        c.range(
+            "engine.spin_down_time_constant_s",
+            en.spin_down_time_constant_s,
+            "s",
+            0.02,
+            30.0,
+        );
+
         let g = &self.engine_out;
+        c.range(
+            "engine_out.best_glide_lift_alpha_deg",
+            g.best_glide_lift_alpha_deg,
+            "deg",
+            1.0,
+            25.0,
+        );
         c.range(
             "engine_out.best_glide_airspeed_mps",
             g.best_glide_airspeed_mps,
@@ -274,6 +297,23 @@ impl AircraftProfile {
             60.0,
         );
         c.range("dynamics.turn_radius_m", d.turn_radius_m, "m", 5.0, 5000.0);
+        c.range(
+            "dynamics.roll_dead_time_s",
+            d.roll_dead_time_s,
+            "s",
+            0.0,
+            1.0,
+        );
+        if d.roll_dead_time_s >= d.roll_time_constant_s {
+            c.invalid(
+                "dynamics.roll_dead_time_s",
+                d.roll_dead_time_s,
+                format!(
+                    "must be below dynamics.roll_time_constant_s ({} s), which includes it",
+                    d.roll_time_constant_s
+                ),
+            );
+        }
 
         let f = &self.flare;
         c.range("flare.flare_height_m", f.flare_height_m, "m", 0.5, 50.0);

@@ -29,8 +29,22 @@ pub struct Scenario {
     pub weather: Weather,
     #[serde(rename = "site", default)]
     pub sites: Vec<SiteSpec>,
+    /// Optional: a pilot takes over at a given time (tests hand-back).
+    #[serde(default)]
+    pub pilot: Option<PilotAction>,
     #[serde(skip)]
     pub source: PathBuf,
+}
+
+/// A pilot's mode change ordered by the scenario (the bridge performs it).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PilotAction {
+    /// Simulated time of the mode change, s.
+    pub mode_change_at_s: f64,
+    /// The mode the pilot selects, by the autopilot's name ("FBWA", "MANUAL",
+    /// "LOITER", "RTL" on ArduPlane; "POSCTL", "MANUAL" on PX4).
+    pub mode: String,
 }
 
 /// The local tangent-plane origin, as a person writes it.
@@ -245,6 +259,18 @@ impl Scenario {
             c.invalid("name", "\"\"", "must not be empty");
         }
         c.profile_name("aircraft", &self.aircraft);
+        if let Some(p) = &self.pilot {
+            c.range(
+                "pilot.mode_change_at_s",
+                p.mode_change_at_s,
+                "s",
+                0.0,
+                self.duration_s.max(0.0),
+            );
+            if p.mode.trim().is_empty() {
+                c.invalid("pilot.mode", "\"\"", "must name a mode");
+            }
+        }
         c.range("duration_s", self.duration_s, "s", 1.0, 86_400.0);
         check_origin(&mut c, &self.origin);
         c.range(

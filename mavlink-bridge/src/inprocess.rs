@@ -1,0 +1,104 @@
+//! The daemon's session and the bridge in one process, exchanging real
+//! MAVLink frames (encoded, decoded, both ways) on one simulated clock: the
+//! whole takeover, streaming and hand-back path, deterministic and faster
+//! than real time. The UDP path is the same code with sockets in between.
+
+use std::time::Duration;
+
+use masc::daemon::{Event, Session};
+use masc::link::{FrameDecoder, FrameEncoder, MavMessage};
+use masc::report::RunReport;
+use tokio::time::Instant;
+
+use crate::face::FaceStats;
+use crate::world::Bridge;
+
+/// Session timers (heartbeat loss, retries, the stream guard) are polled
+/// this often, as in `masc run`.
+const TICK_S: f64 = 0.1;
+
+/// Everything a closed-loop run leaves behind.
+#[derive(Debug)]
+pub struct LoopRun {
+    pub report: RunReport,
+    pub events: Vec<Event>,
+    pub face: FaceStats,
+    pub mode_log: Vec<(f64, String)>,
+    /// Every message the daemon sent, with the bridge time it arrived.
+    pub sent: Vec<(f64, MavMessage)>,
+    pub session: Session,
+}
+
+/// Hooks a test uses to perturb the link.
+pub trait LinkFault {
+    /// Whether frames from the autopilot at bridge time `t_s` reach the daemon.
+    fn uplink(&mut self, _t_s: f64) -> bool {
+        true
+    }
+}
+
+/// A link that never fails.
+pub struct Clean;
+impl LinkFault for Clean {}
+
+/// Flies `bridge` with `session` until the run ends.
+pub fn fly(bridge: Bridge, session: Session) -> LoopRun {
+    fly_with(bridge, session, &mut Clean)
+}
+
+pub fn fly_with(mut bridge: Bridge, mut session: Session, fault: &mut dyn LinkFault) -> LoopRun {
+    let base = Instant::now();
+    let at = |t: f64| base + Duration::from_secs_f64(t.max(0.0));
+    let mut ap_enc = FrameEncoder::new(bridge.face.addr());
+    let mut to_daemon = FrameDecoder::new();
+    let mut to_bridge = FrameDecoder::new();
+    let mut events = Vec::new();
+    let mut sent = Vec::new();
+    let mut next_tick = 0.0;
+    let mut next_hb = 0.0;
+    let mut deliver =
+        |bytes: Vec<Vec<u8>>, bridge: &mut Bridge, sent: &mut Vec<(f64, MavMessage)>| {
+            for b in bytes {
+                to_bridge.push(&b);
+                while let Some(f) = to_bridge.next_frame() {
+                    sent.push((bridge.t_s(), f.message.clone()));
+                    bridge.on_message(&f.message, f.source);
+                }
+            }
+        };
+    while !bridge.finished() {
+        let t = bridge.t_s();
+        let now = at(t);
+        let msgs = bridge.step();
+        let up = fault.uplink(t);
+        for m in msgs {
+            if !up {
+                continue;
+            }
+            to_daemon.push(&ap_enc.encode(&m));
+            while let Some(f) = to_daemon.next_frame() {
+                let out = session.on_frame(f, now);
+                deliver(out, &mut bridge, &mut sent);
+            }
+        }
+        if t >= next_hb {
+            next_hb += 1.0;
+            let hb = session.heartbeat();
+            deliver(vec![hb], &mut bridge, &mut sent);
+        }
+        if t >= next_tick {
+            next_tick += TICK_S;
+            let out = session.on_tick(now);
+            deliver(out, &mut bridge, &mut sent);
+        }
+        events.extend(session.drain_events());
+    }
+    LoopRun {
+        report: bridge.report(),
+        events,
+        face: bridge.face.stats,
+        mode_log: bridge.face.mode_log.clone(),
+        sent,
+        session,
+    }
+}

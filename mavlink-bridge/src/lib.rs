@@ -1,0 +1,34 @@
+//! `mavlink-bridge`: a simulated aircraft behind the MAVLink face of an
+//! autopilot (../shared/INTERFACES.md). [`world::Bridge`] is one scenario
+//! run; [`face`] is the autopilot (ArduPlane or PX4 semantics, as measured);
+//! [`plant`] is the airframe (the built-in point-mass glider).
+
+pub mod face;
+pub mod inprocess;
+pub mod plant;
+pub mod world;
+
+pub use face::{Face, FaceKind};
+pub use world::{Bridge, BridgeOptions};
+
+use std::path::{Path, PathBuf};
+
+/// The aircraft profile a scenario names: `--aircraft-dir`, else
+/// `aircraft/` beside the scenario's directory (params/scenarios →
+/// params/aircraft), else the repository's `params/aircraft`.
+pub fn profile_path(scenario: &Path, name: &str, aircraft_dir: Option<&Path>) -> PathBuf {
+    let file = format!("{name}.toml");
+    if let Some(d) = aircraft_dir {
+        return d.join(file);
+    }
+    let beside = scenario
+        .parent()
+        .and_then(Path::parent)
+        .map(|p| p.join("aircraft").join(&file));
+    match beside {
+        Some(p) if p.exists() => p,
+        _ => Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../params/aircraft")
+            .join(file),
+    }
+}

@@ -1,0 +1,316 @@
+//! One scenario run: the plant, the autopilot face, the weather, the
+//! engine failure and the pilot the scenario orders, and the truth the
+//! report is written from. Stepped by the caller (the UDP loop in `main`,
+//! or a test driving the daemon's session in the same process).
+
+use masc::geo::{Geodetic, LocalFrame, LocalPosition};
+use masc::guidance::Runway;
+use masc::link::MavMessage;
+use masc::model::weather::{Rng, WindField};
+use masc::model::GliderState;
+use masc::params::scenario::FailureKind;
+use masc::params::{AircraftProfile, Scenario};
+use masc::planner::Candidate;
+use masc::report::{judge_contact, Contact, Outcome, RunReport};
+use masc::units::wrap_pi;
+use mavlink::dialects::ardupilotmega::{MavSeverity, HOME_POSITION_DATA, STATUSTEXT_DATA};
+
+use crate::face::{Face, FaceConfig, FaceKind, Published};
+use crate::plant::{Builtin, Plant, Truth, STEP_S};
+
+/// Options beyond the scenario.
+#[derive(Debug, Clone)]
+pub struct BridgeOptions {
+    pub face: FaceKind,
+    /// Gaussian sensor noise on what is published (not on the truth).
+    pub noise: bool,
+    /// ArduPlane AIRSPEED_MIN, m/s (default 10, ArduPlane's own default).
+    pub airspeed_min_mps: f64,
+    pub stall_prevention: bool,
+    /// Test hooks of the face (see [`FaceConfig`]).
+    pub refuse_guided: u32,
+    pub ack_without_switch: bool,
+}
+
+impl Default for BridgeOptions {
+    fn default() -> Self {
+        Self {
+            face: FaceKind::ArduPlane,
+            noise: false,
+            airspeed_min_mps: 10.0,
+            stall_prevention: true,
+            refuse_guided: 0,
+            ack_without_switch: false,
+        }
+    }
+}
+
+/// Noise standard deviations when enabled.
+const NOISE_ATTITUDE_RAD: f64 = 0.003;
+const NOISE_POSITION_M: f64 = 0.3;
+const NOISE_AIRSPEED_MPS: f64 = 0.2;
+const NOISE_ACCEL_MPS2: f64 = 0.05;
+
+pub struct Bridge {
+    scenario: Scenario,
+    profile: AircraftProfile,
+    plant: Box<dyn Plant + Send>,
+    pub face: Face,
+    weather: WindField,
+    frame: LocalFrame,
+    home: Geodetic,
+    runways: Vec<(String, Runway)>,
+    noise: Option<Rng>,
+    t_s: f64,
+    failed: bool,
+    pilot_done: bool,
+    report: RunReport,
+    finished: bool,
+    /// Truth samples for plots and tests: (t, north, east, height), 1 Hz.
+    pub track: Vec<[f64; 4]>,
+}
+
+impl Bridge {
+    pub fn new(scenario: Scenario, profile: AircraftProfile, opts: &BridgeOptions) -> Self {
+        let frame = scenario.frame();
+        let i = scenario.initial;
+        let heading = wrap_pi(scenario.initial_heading_rad());
+        let weather = WindField::new(&scenario.weather, i.height_m, scenario.terrain.height_m);
+        let w = weather.mean_ne_mps(i.height_m);
+        let v_tas = masc::model::atmosphere::tas_from_eas(
+            i.airspeed_mps,
+            scenario.origin.alt_m + i.height_m,
+        );
+        let start = GliderState {
+            t_s: 0.0,
+            north_m: i.north_m,
+            east_m: i.east_m,
+            height_m: i.height_m,
+            heading_rad: heading,
+            bank_rad: 0.0,
+            airspeed_mps: i.airspeed_mps,
+            climb_mps: 0.0,
+            vel_ne_mps: [v_tas * heading.cos() + w[0], v_tas * heading.sin() + w[1]],
+        };
+        let plant = Builtin::new(&profile, start, scenario.origin.alt_m);
+        let cfg = FaceConfig {
+            airspeed_min_mps: opts.airspeed_min_mps,
+            stall_prevention: opts.stall_prevention,
+            roll_limit_rad: 65f64.to_radians(),
+            pitch_min_rad: (-20f64).to_radians(),
+            pitch_max_rad: 25f64.to_radians(),
+            cruise_throttle_frac: profile.engine.cruise_throttle_frac,
+            cruise_airspeed_mps: i.airspeed_mps,
+            boot_offset_s: 120.0,
+            refuse_guided: opts.refuse_guided,
+            ack_without_switch: opts.ack_without_switch,
+        };
+        let mut face = Face::new(opts.face, cfg, heading);
+        // Home on the ground below the origin.
+        let home = frame.geodetic_from_local(&LocalPosition {
+            north_m: 0.0,
+            east_m: 0.0,
+            height_m: scenario.terrain.height_m,
+        });
+        face.set_home(HOME_POSITION_DATA {
+            latitude: (home.lat_deg() * 1e7).round() as i32,
+            longitude: (home.lon_deg() * 1e7).round() as i32,
+            altitude: (home.alt_m * 1000.0).round() as i32,
+            q: [1.0, 0.0, 0.0, 0.0],
+            ..Default::default()
+        });
+        let runways = scenario
+            .sites()
+            .iter()
+            .map(|s| {
+                let c = Candidate::from_site(s, &frame, Some(&frame));
+                (c.name, c.runway)
+            })
+            .collect();
+        let report = RunReport {
+            scenario: scenario.name.clone(),
+            backend: plant.name().into(),
+            outcome: Outcome::Timeout,
+            site: None,
+            failure_t_s: scenario.failure.at_s,
+            touchdown: None,
+            min_airspeed_mps: f64::INFINITY,
+            max_bank_deg: 0.0,
+            max_pitch_deg: f64::NEG_INFINITY,
+            min_pitch_deg: f64::INFINITY,
+        };
+        let noise = opts.noise.then(|| Rng::new(scenario.weather.seed ^ 0x5EED));
+        Self {
+            plant: Box::new(plant),
+            face,
+            weather,
+            frame,
+            home,
+            runways,
+            noise,
+            t_s: 0.0,
+            failed: false,
+            pilot_done: false,
+            report,
+            finished: false,
+            track: Vec::new(),
+            scenario,
+            profile,
+        }
+    }
+
+    pub fn t_s(&self) -> f64 {
+        self.t_s
+    }
+
+    pub fn truth(&self) -> Truth {
+        self.plant.truth()
+    }
+
+    pub fn finished(&self) -> bool {
+        self.finished
+    }
+
+    /// The report; final once [`Bridge::finished`].
+    pub fn report(&self) -> RunReport {
+        let mut r = self.report.clone();
+        for v in [
+            &mut r.min_airspeed_mps,
+            &mut r.max_pitch_deg,
+            &mut r.min_pitch_deg,
+        ] {
+            if !v.is_finite() {
+                *v = 0.0;
+            }
+        }
+        r
+    }
+
+    /// A message from the daemon.
+    pub fn on_message(&mut self, msg: &MavMessage, from: masc::link::ComponentAddr) {
+        let truth = self.plant.truth();
+        self.face.on_message(msg, from, self.t_s, &truth);
+    }
+
+    /// Ground height under (north, east): a runway's where one lies, else
+    /// the terrain's.
+    fn ground_height_m(&self, north_m: f64, east_m: f64) -> f64 {
+        let p = nalgebra::Vector2::new(north_m, east_m);
+        self.runways
+            .iter()
+            .find(|(_, r)| r.contains(p))
+            .map_or(self.scenario.terrain.height_m, |(_, r)| r.height_m)
+    }
+
+    /// Before the scenario starts: only the heartbeat (the daemon discovers
+    /// the autopilot; nothing moves).
+    pub fn step_heartbeat_only(&self) -> Vec<MavMessage> {
+        vec![self.face.heartbeat()]
+    }
+
+    /// Advances one plant step; returns the telemetry due.
+    pub fn step(&mut self) -> Vec<MavMessage> {
+        if self.finished {
+            return Vec::new();
+        }
+        let t = self.t_s;
+        if !self.failed && t >= self.scenario.failure.at_s {
+            self.failed = true;
+            let left = match self.scenario.failure.kind {
+                FailureKind::Stop => 0.0,
+                FailureKind::Partial => self.scenario.failure.thrust_fraction,
+            };
+            self.plant.fail_engine(left);
+            self.face.engine_failed();
+            tracing::info!(t_s = t, "engine failed");
+        }
+        let before = self.plant.truth();
+        if let Some(p) = self.scenario.pilot.clone() {
+            if !self.pilot_done && t >= p.mode_change_at_s {
+                self.pilot_done = true;
+                match self.face.mode_by_name(&p.mode) {
+                    Some(m) => {
+                        tracing::info!(t_s = t, mode = %p.mode, "pilot changes mode");
+                        self.face.change_mode(m, t, &before);
+                    }
+                    None => {
+                        tracing::warn!(mode = %p.mode, "the scenario's pilot mode does not exist here")
+                    }
+                }
+            }
+        }
+        let demand = self.face.demand(t, &before);
+        let wind = self.weather.sample(t, before.height_m, STEP_S);
+        self.plant.step(&demand, wind, STEP_S);
+        self.t_s = t + STEP_S;
+        let truth = self.plant.truth();
+        if ((self.t_s / 1.0).floor() - (t / 1.0).floor()) >= 1.0 || self.track.is_empty() {
+            self.track
+                .push([self.t_s, truth.north_m, truth.east_m, truth.height_m]);
+        }
+        let ground = self.ground_height_m(truth.north_m, truth.east_m);
+        if self.failed {
+            let r = &mut self.report;
+            if truth.height_m - ground > 10.0 {
+                r.min_airspeed_mps = r.min_airspeed_mps.min(truth.airspeed_mps);
+            }
+            r.max_bank_deg = r.max_bank_deg.max(truth.roll_rad.abs().to_degrees());
+            r.max_pitch_deg = r.max_pitch_deg.max(truth.pitch_rad.to_degrees());
+            r.min_pitch_deg = r.min_pitch_deg.min(truth.pitch_rad.to_degrees());
+        }
+        let mut extra = Vec::new();
+        if truth.height_m <= ground {
+            let contact = Contact {
+                t_s: self.t_s,
+                north_m: truth.north_m,
+                east_m: truth.east_m,
+                heading_rad: truth.yaw_rad,
+                sink_mps: truth.vel_ned_mps[2],
+                airspeed_mps: truth.airspeed_mps,
+                bank_rad: truth.roll_rad,
+                pitch_rad: truth.pitch_rad,
+            };
+            let (outcome, site, td) = judge_contact(&contact, &self.runways, &self.profile);
+            self.report.outcome = outcome;
+            self.report.site = site;
+            self.report.touchdown = td;
+            self.finished = true;
+            self.face.set_landed();
+            // What ArduPilot SITL says at ground contact.
+            extra.push(MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+                severity: MavSeverity::MAV_SEVERITY_INFO,
+                text: format!("SIM Hit ground at {:.2} m/s", contact.sink_mps)
+                    .as_str()
+                    .into(),
+                ..Default::default()
+            }));
+        } else if self.t_s >= self.scenario.duration_s {
+            self.report.outcome = Outcome::Timeout;
+            self.finished = true;
+        }
+        let published = self.publish(&truth);
+        let mut out = self.face.telemetry(self.t_s, &truth, &published);
+        out.extend(extra);
+        out
+    }
+
+    fn publish(&mut self, t: &Truth) -> Published {
+        let mut n = |sigma: f64| self.noise.as_mut().map_or(0.0, |r| sigma * r.normal());
+        let geo = self.frame.geodetic_from_local(&LocalPosition {
+            north_m: t.north_m + n(NOISE_POSITION_M),
+            east_m: t.east_m + n(NOISE_POSITION_M),
+            height_m: t.height_m + n(NOISE_POSITION_M),
+        });
+        Published {
+            lat_deg: geo.lat_deg(),
+            lon_deg: geo.lon_deg(),
+            alt_msl_m: geo.alt_m,
+            alt_rel_home_m: geo.alt_m - self.home.alt_m,
+            roll_rad: t.roll_rad + n(NOISE_ATTITUDE_RAD),
+            pitch_rad: t.pitch_rad + n(NOISE_ATTITUDE_RAD),
+            yaw_rad: wrap_pi(t.yaw_rad + n(NOISE_ATTITUDE_RAD)),
+            airspeed_mps: (t.airspeed_mps + n(NOISE_AIRSPEED_MPS)).max(0.0),
+            accel_x_mps2: t.accel_x_mps2 + n(NOISE_ACCEL_MPS2),
+        }
+    }
+}
