@@ -78,6 +78,9 @@ fn sim_lands_every_scenario_on_its_site_within_the_criteria() {
     let mut files: Vec<_> = std::fs::read_dir(&dir)
         .unwrap()
         .map(|e| e.unwrap().path())
+        // scenarios/executive/ needs the daemon's live re-planning, a pilot
+        // or an engine restart: flown through the bridge (mavlink-bridge/tests).
+        .filter(|p| p.is_file())
         .collect();
     files.sort();
     assert!(files.len() >= 14);

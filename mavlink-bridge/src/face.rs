@@ -221,6 +221,11 @@ impl Face {
         self.throttle_frac = 1.0;
     }
 
+    pub fn engine_restored(&mut self) {
+        self.engine_failed = false;
+        self.throttle_frac = self.cfg.cruise_throttle_frac;
+    }
+
     pub fn set_landed(&mut self) {
         self.landed = true;
     }

@@ -26,6 +26,10 @@ pub struct LoopRun {
     pub mode_log: Vec<(f64, String)>,
     /// Every message the daemon sent, with the bridge time it arrived.
     pub sent: Vec<(f64, MavMessage)>,
+    /// The autopilot's HEARTBEAT custom_mode as the daemon received it.
+    pub heartbeats: Vec<(f64, u32)>,
+    /// The run was stopped by the fault hook and the daemon shut down.
+    pub stopped_at_s: Option<f64>,
     pub session: Session,
 }
 
@@ -34,6 +38,10 @@ pub trait LinkFault {
     /// Whether frames from the autopilot at bridge time `t_s` reach the daemon.
     fn uplink(&mut self, _t_s: f64) -> bool {
         true
+    }
+    /// Stop here and shut the daemon down (its clean hand-back is delivered).
+    fn stop(&mut self, _t_s: f64) -> bool {
+        false
     }
 }
 
@@ -54,6 +62,8 @@ pub fn fly_with(mut bridge: Bridge, mut session: Session, fault: &mut dyn LinkFa
     let mut to_bridge = FrameDecoder::new();
     let mut events = Vec::new();
     let mut sent = Vec::new();
+    let mut heartbeats = Vec::new();
+    let mut stopped_at_s = None;
     let mut next_tick = 0.0;
     let mut next_hb = 0.0;
     let mut deliver =
@@ -69,11 +79,23 @@ pub fn fly_with(mut bridge: Bridge, mut session: Session, fault: &mut dyn LinkFa
     while !bridge.finished() {
         let t = bridge.t_s();
         let now = at(t);
+        if fault.stop(t) {
+            let out = session.shutdown(now);
+            deliver(out, &mut bridge, &mut sent);
+            // One more step so the face acts on it.
+            let _ = bridge.step();
+            events.extend(session.drain_events());
+            stopped_at_s = Some(t);
+            break;
+        }
         let msgs = bridge.step();
         let up = fault.uplink(t);
         for m in msgs {
             if !up {
                 continue;
+            }
+            if let MavMessage::HEARTBEAT(h) = &m {
+                heartbeats.push((t, h.custom_mode));
             }
             to_daemon.push(&ap_enc.encode(&m));
             while let Some(f) = to_daemon.next_frame() {
@@ -99,6 +121,8 @@ pub fn fly_with(mut bridge: Bridge, mut session: Session, fault: &mut dyn LinkFa
         face: bridge.face.stats,
         mode_log: bridge.face.mode_log.clone(),
         sent,
+        heartbeats,
+        stopped_at_s,
         session,
     }
 }

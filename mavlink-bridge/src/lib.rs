@@ -13,22 +13,23 @@ pub use world::{Bridge, BridgeOptions};
 
 use std::path::{Path, PathBuf};
 
-/// The aircraft profile a scenario names: `--aircraft-dir`, else
-/// `aircraft/` beside the scenario's directory (params/scenarios →
-/// params/aircraft), else the repository's `params/aircraft`.
+/// The aircraft profile a scenario names: `--aircraft-dir`, else the first
+/// `aircraft/<name>.toml` in the scenario's directory or one above it
+/// (params/scenarios/x.toml → params/aircraft), else the repository's
+/// `params/aircraft`.
 pub fn profile_path(scenario: &Path, name: &str, aircraft_dir: Option<&Path>) -> PathBuf {
     let file = format!("{name}.toml");
     if let Some(d) = aircraft_dir {
         return d.join(file);
     }
-    let beside = scenario
-        .parent()
-        .and_then(Path::parent)
-        .map(|p| p.join("aircraft").join(&file));
-    match beside {
-        Some(p) if p.exists() => p,
-        _ => Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../params/aircraft")
-            .join(file),
-    }
+    scenario
+        .ancestors()
+        .skip(1)
+        .map(|d| d.join("aircraft").join(&file))
+        .find(|p| p.exists())
+        .unwrap_or_else(|| {
+            Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../params/aircraft")
+                .join(file)
+        })
 }

@@ -63,6 +63,8 @@ pub trait Plant {
     fn truth(&self) -> Truth;
     /// The engine stops producing thrust (fraction of it left: 0 = none).
     fn fail_engine(&mut self, thrust_fraction: f64);
+    /// The engine runs again (a restart, fuel back).
+    fn restore_engine(&mut self);
     fn name(&self) -> &'static str;
 }
 
@@ -194,6 +196,11 @@ impl Plant for Builtin {
     fn fail_engine(&mut self, thrust_fraction: f64) {
         self.engine_running = false;
         self.thrust_fraction = thrust_fraction.clamp(0.0, 1.0);
+    }
+
+    fn restore_engine(&mut self) {
+        self.engine_running = true;
+        self.thrust_fraction = 1.0;
     }
 
     fn step(&mut self, d: &Demand, wind: WindSample, dt_s: f64) {
@@ -371,11 +378,12 @@ mod tests {
         for _ in 0..3000 {
             b.step(&d, calm, STEP_S);
         }
-        // then it glides near best glide at the profile's glide ratio.
+        // then it glides near best glide at the polar's glide ratio (7.8 m/s
+        // lies between the polar's 7.6 → 1.15 and 8.1 → 1.27 m/s sink).
         let t = b.truth();
         let ld = t.vel_ned_mps[0] / t.vel_ned_mps[2];
         assert!((t.airspeed_mps - v_bg).abs() < 0.2, "{}", t.airspeed_mps);
-        assert!((6.5..8.0).contains(&ld), "L/D {ld}");
+        assert!((6.2..6.8).contains(&ld), "L/D {ld}");
         assert_eq!(t.rpm, 0.0);
         // and the accelerometer reads about g·sin(pitch) (measured in SITL).
         assert!((t.accel_x_mps2 - G_MPS2 * t.pitch_rad.sin()).abs() < 0.05);

@@ -63,6 +63,7 @@ pub struct Bridge {
     noise: Option<Rng>,
     t_s: f64,
     failed: bool,
+    recovered: bool,
     pilot_done: bool,
     report: RunReport,
     finished: bool,
@@ -150,6 +151,7 @@ impl Bridge {
             noise,
             t_s: 0.0,
             failed: false,
+            recovered: false,
             pilot_done: false,
             report,
             finished: false,
@@ -223,6 +225,14 @@ impl Bridge {
             self.plant.fail_engine(left);
             self.face.engine_failed();
             tracing::info!(t_s = t, "engine failed");
+        }
+        if let Some(at) = self.scenario.failure.recover_at_s {
+            if self.failed && !self.recovered && t >= at {
+                self.recovered = true;
+                self.plant.restore_engine();
+                self.face.engine_restored();
+                tracing::info!(t_s = t, "engine restored");
+            }
         }
         let before = self.plant.truth();
         if let Some(p) = self.scenario.pilot.clone() {

@@ -45,6 +45,9 @@ use ground::GroundLink;
 /// (vehicle time), so telemetry at exactly the setpoint rate steps every frame
 /// despite jitter in its timestamps.
 const STEP_PERIOD_TOLERANCE: f64 = 0.8;
+/// With no site feasible, another infeasible site is taken only if it
+/// misses by this much less than the current one, m.
+const SWITCH_HYSTERESIS_M: f64 = 20.0;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -466,18 +469,12 @@ impl Executive {
                 return Some((i, "none feasible: fallback site"));
             }
         }
+        let min_margin = self.params.planner.arrival_margin_min_m;
         (0..evals.len())
-            .max_by(|&a, &b| {
-                let m = |i: usize| evals[i].arrival_margin_m.unwrap_or(f64::NEG_INFINITY);
-                // Without a margin (never reached the pattern), the closest miss.
-                let short = |i: usize| {
-                    evals[i]
-                        .touchdown
-                        .map_or(f64::NEG_INFINITY, |t| t.along_m.min(0.0))
-                };
-                m(a).total_cmp(&m(b)).then(short(a).total_cmp(&short(b)))
+            .min_by(|&a, &b| {
+                miss_m(&evals[a], min_margin).total_cmp(&miss_m(&evals[b], min_margin))
             })
-            .map(|i| (i, "none feasible: best margin"))
+            .map(|i| (i, "none feasible: nearest miss"))
     }
 
     fn begin_glide(&mut self, i: usize, r: &PlanResult, state: &VehicleState, now: Instant) {
@@ -560,7 +557,14 @@ impl Executive {
         let mut why = None;
         if !e_cur.feasible && !committed {
             if let Some((i, pick_why)) = self.pick(&r.plan.evaluations, r.plan.chosen) {
-                if i != cur {
+                let e_new = &r.plan.evaluations[i];
+                // A feasible site always beats an infeasible one; between two
+                // infeasible ones, only a clearly better margin is worth a
+                // new pattern (no flip-flopping on noise).
+                let min_margin = self.params.planner.arrival_margin_min_m;
+                let better = e_new.feasible
+                    || miss_m(e_new, min_margin) < miss_m(e_cur, min_margin) - SWITCH_HYSTERESIS_M;
+                if i != cur && better {
                     switched_to = Some(i);
                     why = Some(format!(
                         "{}: {}; {}",
@@ -568,7 +572,7 @@ impl Executive {
                         e_cur.reason.clone().unwrap_or_default(),
                         pick_why
                     ));
-                } else if !r.plan.evaluations[i].feasible {
+                } else if !e_new.feasible {
                     why = Some(format!("no site feasible; staying on {}", e_cur.site));
                 }
             }
@@ -747,9 +751,23 @@ impl Executive {
         let was_requesting = match self.authority {
             Authority::InControl => false,
             Authority::Priming { .. } | Authority::Requesting { .. } => true,
-            Authority::Suspended { why: w, .. } if w == why => return,
-            Authority::Suspended { was_requesting, .. } => was_requesting,
-            Authority::Idle => return,
+            Authority::Suspended {
+                why: Suspension::TelemetryStale,
+                was_requesting,
+                ..
+            } if why == Suspension::LinkLost => {
+                // A lost link is the stronger condition: resuming then needs
+                // a fresh HEARTBEAT as well as fresh telemetry.
+                self.authority = Authority::Suspended {
+                    why,
+                    heard_since: false,
+                    was_requesting,
+                };
+                self.note("commanding_suspended", json!({ "why": why }));
+                return;
+            }
+            // Already suspended (for this or the stronger reason).
+            Authority::Suspended { .. } | Authority::Idle => return,
         };
         tracing::warn!(why = ?why, "commanding suspended; the autopilot's own failsafe flies");
         self.note("commanding_suspended", json!({ "why": why }));
@@ -1027,6 +1045,21 @@ impl Executive {
         if self.authority != Authority::Idle {
             self.hand_back(HandBack::Shutdown, true);
         }
+    }
+}
+
+/// How far a site is from feasible, in metres: 0 when feasible; a thin
+/// margin costs what it lacks; landing short, overshooting or missing the
+/// centreline costs the whole margin plus the miss; a violated envelope or
+/// a glide that never ends is never the best choice.
+fn miss_m(e: &SiteEvaluation, min_margin_m: f64) -> f64 {
+    use crate::planner::Infeasible as I;
+    match &e.infeasible {
+        None => 0.0,
+        Some(I::MarginTooSmall { margin_m, min_m }) => (min_m - margin_m).max(0.0),
+        Some(I::LandsShort { by_m }) | Some(I::OvershootsRunway { by_m }) => min_margin_m + by_m,
+        Some(I::CannotAlign { cross_m }) => min_margin_m + cross_m.abs(),
+        Some(I::EnvelopeViolated { .. }) | Some(I::Timeout { .. }) => f64::INFINITY,
     }
 }
 

@@ -100,6 +100,10 @@ pub struct FailureSpec {
     pub kind: FailureKind,
     #[serde(default)]
     pub thrust_fraction: f64,
+    /// Optional: the engine comes back at this simulated time, s (tests the
+    /// daemon's engine-recovery behaviour).
+    #[serde(default)]
+    pub recover_at_s: Option<f64>,
 }
 
 /// The paper's Table 2 columns; absent means calm.
