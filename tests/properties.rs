@@ -60,7 +60,7 @@ proptest! {
             let out = g.update(&st, [wn, we], &setup.glider);
             prop_assert!(out.course_sp_rad.is_finite() && out.airspeed_sp_mps.is_finite() && out.bank_ff_rad.is_finite());
             prop_assert!(out.airspeed_sp_mps >= setup.glider.min_airspeed_mps - 1e-9);
-            let t = f.update(&out, st.course_rad(), st.airspeed_mps, 0.05);
+            let t = f.update(&out, st.course_rad(), st.airspeed_mps, st.climb_mps, 0.05);
             prop_assert!(t.roll_sp_rad.is_finite() && t.pitch_sp_rad.is_finite());
             prop_assert!(t.roll_sp_rad.abs() <= setup.control.bank_max_rad + 1e-12);
             prop_assert!(t.pitch_sp_rad >= setup.control.pitch_min_rad - 1e-12);
@@ -82,7 +82,7 @@ proptest! {
             let out = g.update(&s, [wn, we], &setup.glider);
             prop_assert!(out.phase >= last, "{:?} after {:?}", out.phase, last);
             last = out.phase;
-            let t = f.update(&out, s.course_rad(), s.airspeed_mps, 0.2);
+            let t = f.update(&out, s.course_rad(), s.airspeed_mps, s.climb_mps, 0.2);
             let u = ModelInput { bank_sp_rad: t.roll_sp_rad, airspeed_sp_mps: t.airspeed_sp_mps, flare_climb_mps: None };
             model::step(&setup.glider, &mut s, &u, [wn, we], 0.0, 0.2);
             prop_assert!(s.north_m.is_finite() && s.height_m.is_finite() && s.heading_rad.is_finite());

@@ -531,3 +531,94 @@ fn when_the_wind_turns_the_daemon_switches_site_and_lands() {
     );
     assert_eq!(r.report.site.as_deref(), Some("east-strip"));
 }
+
+#[test]
+fn the_paper_scenarios_land_through_the_arduplane_face_within_the_criteria() {
+    let dir = root().join("params/scenarios");
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| {
+            p.file_name()
+                .unwrap()
+                .to_string_lossy()
+                .starts_with("paper-t")
+        })
+        .collect();
+    files.sort();
+    assert_eq!(files.len(), 11);
+    let profile = AircraftProfile::load(&root().join("params/aircraft/cessna172.toml")).unwrap();
+    let stall = profile.engine_out.stall_speed_mps;
+    println!("scenario | site | along m | cross m | heading ° | sink m/s | min V/stall | max bank ° | predicted s | flown s | error %");
+    for f in files {
+        let rel = f
+            .strip_prefix(root())
+            .unwrap()
+            .to_string_lossy()
+            .to_string();
+        let sc = Scenario::load(&f).unwrap();
+        let r = run(&rel, "params/masc.toml", FaceKind::ArduPlane, &[]);
+        let sel = event(&r, "site_selected").unwrap();
+        let intended = r
+            .events
+            .iter()
+            .rev()
+            .find(|e| e.event == "site_switched")
+            .map_or(sel.detail["site"].clone(), |e| e.detail["to"].clone());
+        // Failure to touchdown: predicted at the failure against flown.
+        let failure_vehicle_t = sel.t_s.unwrap();
+        let predicted_s = sel.detail["predicted_landing_time_s"].as_f64().unwrap();
+        let td = r.report.touchdown.expect("touched down");
+        let flown_s = td.t_s + 120.0 - failure_vehicle_t;
+        let err_pct = 100.0 * (flown_s - predicted_s) / predicted_s;
+        let site = sc
+            .sites()
+            .into_iter()
+            .find(|s| Some(&s.name) == r.report.site.as_ref());
+        println!(
+            "{} | {:?} | {:.0} | {:+.1} | {:+.1} | {:.2} | {:.2} | {:.1} | {:.0} | {:.0} | {:+.1}",
+            sc.name,
+            r.report.site,
+            td.along_m,
+            td.cross_m,
+            td.heading_err_deg,
+            td.sink_mps,
+            r.report.min_airspeed_mps / stall,
+            r.report.max_bank_deg,
+            predicted_s,
+            flown_s,
+            err_pct
+        );
+        assert_eq!(
+            r.report.outcome,
+            masc::report::Outcome::Landed,
+            "{}: {:?}",
+            sc.name,
+            r.report
+        );
+        assert_eq!(r.report.site.as_deref(), intended.as_str(), "{}", sc.name);
+        let site = site.unwrap();
+        assert!(
+            td.along_m >= 0.0 && td.along_m <= site.length_m / 2.0,
+            "{}: first half: {td:?}",
+            sc.name
+        );
+        assert!(
+            td.cross_m.abs() <= site.width_m / 4.0,
+            "{}: {td:?}",
+            sc.name
+        );
+        assert!(
+            td.heading_err_deg.abs() <= 10.0 && td.sink_mps <= 2.5,
+            "{}: {td:?}",
+            sc.name
+        );
+        assert!(r.report.min_airspeed_mps >= 1.1 * stall, "{}", sc.name);
+        assert!(r.report.max_bank_deg <= 30.0 + 0.1, "{}", sc.name);
+        assert!(
+            err_pct.abs() <= 5.0,
+            "{}: prediction {err_pct:+.1} %",
+            sc.name
+        );
+    }
+}

@@ -14,6 +14,11 @@ use crate::units::wrap_pi;
 /// Largest bank in the flare, rad: enough to hold the centreline, small
 /// enough that a wing tip stays clear and the touchdown limit is met.
 pub const FLARE_BANK_MAX_RAD: f64 = 5.0 * std::f64::consts::PI / 180.0;
+/// Flare: pitch per vertical-speed error (climb target − climb), rad/(m/s).
+/// About 3° for each m/s the sink exceeds the flare law's.
+const FLARE_KP_RAD_PER_MPS: f64 = 0.05;
+/// ... and its integral, rad/(m/s·s).
+const FLARE_KI_RAD_PER_MPS_S: f64 = 0.03;
 
 /// One saturated PI channel.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -103,6 +108,7 @@ pub struct PathFollower {
     cfg: ControlConfig,
     course: SaturatedPi,
     speed: SaturatedPi,
+    flare: SaturatedPi,
 }
 
 impl PathFollower {
@@ -111,29 +117,46 @@ impl PathFollower {
         Self {
             course: SaturatedPi::new(cfg.course_kp, cfg.course_ki, cfg.bank_max_rad, cfg.alpha),
             speed: SaturatedPi::new(cfg.speed_kp, cfg.speed_ki, pitch_span, cfg.alpha),
+            flare: SaturatedPi::new(
+                FLARE_KP_RAD_PER_MPS,
+                FLARE_KI_RAD_PER_MPS_S,
+                (cfg.pitch_max_rad - cfg.pitch_min_rad).abs().max(1e-3),
+                cfg.alpha,
+            ),
             cfg,
         }
     }
 
-    /// One control step: `course_rad` over ground and `airspeed_mps` measured.
+    /// One control step: `course_rad` over ground, `airspeed_mps` and
+    /// `climb_mps` (vertical speed, up positive) measured.
     pub fn update(
         &mut self,
         g: &GuidanceOutput,
         course_rad: f64,
         airspeed_mps: f64,
+        climb_mps: f64,
         dt_s: f64,
     ) -> AttitudeTarget {
         let c = &self.cfg;
         let course_err = wrap_pi(g.course_sp_rad - course_rad);
         if g.phase == Phase::Flare {
-            // Nose up to arrest the sink, nearly wings level: a few degrees of
-            // bank still hold the centreline against gusts.
+            // Nearly wings level: a few degrees of bank still hold the
+            // centreline against gusts. Pitch follows the flare law's vertical
+            // speed (the sink shrinks as the height does), from the glide
+            // pitch up to the profile's flare pitch at most.
             let bank = (self.course.update(course_err, dt_s))
                 .clamp(-FLARE_BANK_MAX_RAD, FLARE_BANK_MAX_RAD);
             self.speed.reset();
+            let climb_err = g.climb_sp_mps.unwrap_or(climb_mps) - climb_mps;
+            let pitch = c.glide_pitch_rad + self.flare.update(climb_err, dt_s);
+            let top = c.flare_pitch_rad.clamp(c.pitch_min_rad, c.pitch_max_rad);
             return AttitudeTarget {
                 roll_sp_rad: if bank.is_finite() { bank } else { 0.0 },
-                pitch_sp_rad: c.flare_pitch_rad.clamp(c.pitch_min_rad, c.pitch_max_rad),
+                pitch_sp_rad: if pitch.is_finite() {
+                    pitch.clamp(c.pitch_min_rad, top)
+                } else {
+                    top
+                },
                 airspeed_sp_mps: g.airspeed_sp_mps,
             };
         }

@@ -8,7 +8,7 @@ use std::sync::Arc;
 use crate::geo::{Geodetic, LocalFrame};
 use crate::model::GliderState;
 use crate::params::{AircraftProfile, DaemonParams, SiteSet};
-use crate::planner::{self, Candidate, Plan, Setup};
+use crate::planner::{self, Candidate, Pattern, Plan, Setup};
 use crate::telemetry::VehicleState;
 
 /// Fixed at the failure; shared by the live glide and every re-plan.
@@ -122,6 +122,8 @@ pub struct PlanJob {
     pub start: GliderState,
     pub wind_ne_mps: [f64; 2],
     pub reason: PlanReason,
+    /// The site being flown and its live pattern (re-plans only).
+    pub current: Option<(usize, Pattern)>,
     /// Sequence number: a result is used only if it answers the latest job.
     pub id: u64,
 }
@@ -137,11 +139,12 @@ pub struct PlanResult {
 
 impl PlanJob {
     pub fn run(self) -> PlanResult {
-        let plan = planner::plan(
+        let plan = planner::plan_continuing(
             &self.context.setup,
             &self.start,
             self.wind_ne_mps,
             &self.context.candidates,
+            self.current.as_ref().map(|(i, p)| (*i, p)),
         );
         PlanResult {
             plan,

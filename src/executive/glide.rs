@@ -4,7 +4,7 @@
 use crate::control::{AttitudeTarget, PathFollower};
 use crate::guidance::{Guidance, GuidanceOutput, LandingGeometry, Phase};
 use crate::model::GliderState;
-use crate::planner::Setup;
+use crate::planner::{Pattern, Setup};
 
 /// Longest step the path follower integrates; after a longer gap (telemetry
 /// lost and back) the step restarts from here rather than winding the
@@ -64,6 +64,14 @@ impl LiveGlide {
         &self.guidance.geometry
     }
 
+    /// The pattern as flown so far, for the re-plan to continue.
+    pub fn pattern(&self) -> Pattern {
+        Pattern {
+            guidance: self.guidance.clone(),
+            follower: self.follower.clone(),
+        }
+    }
+
     pub fn last(&self) -> Option<&(GuidanceOutput, AttitudeTarget)> {
         self.last.as_ref()
     }
@@ -89,7 +97,9 @@ impl LiveGlide {
         self.last_step_t_s = s.t_s;
         let before = self.guidance.phase();
         let g = self.guidance.update(s, wind_ne_mps, &setup.glider);
-        let target = self.follower.update(&g, s.course_rad(), s.airspeed_mps, dt);
+        let target = self
+            .follower
+            .update(&g, s.course_rad(), s.airspeed_mps, s.climb_mps, dt);
         self.last = Some((g, target));
         Some(GlideStep {
             guidance: g,

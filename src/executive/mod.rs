@@ -320,11 +320,13 @@ impl Executive {
         self.next_job_id += 1;
         self.awaited_job = Some(self.next_job_id);
         self.last_replan_t_s = state_start.t_s;
+        let current = self.glide.as_ref().map(|g| (g.site, g.pattern()));
         self.pending_job = Some(PlanJob {
             context: ctx,
             start: state_start,
             wind_ne_mps: wind,
             reason,
+            current,
             id: self.next_job_id,
         });
     }

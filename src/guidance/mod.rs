@@ -11,6 +11,7 @@ pub mod carrot;
 use nalgebra::Vector2;
 use serde::Serialize;
 
+use crate::model::flare_climb_mps;
 use crate::model::{GliderParams, GliderState};
 use crate::units::{wrap_2pi, G_MPS2};
 use carrot::{unit, Carrot};
@@ -292,6 +293,9 @@ pub struct GuidanceOutput {
     pub height_agl_m: f64,
     /// Rough remaining ground track to the aim point, m.
     pub distance_to_go_m: f64,
+    /// In the flare, the vertical speed the exponential flare law asks for
+    /// (m/s, up positive); `None` before it.
+    pub climb_sp_mps: Option<f64>,
     pub flags: GuidanceFlags,
 }
 
@@ -588,6 +592,11 @@ impl Guidance {
             },
             height_agl_m: agl,
             distance_to_go_m: if to_go.is_finite() { to_go } else { 0.0 },
+            climb_sp_mps: (self.phase == Phase::Flare).then(|| {
+                let glide_sink = glider.sink_tas_mps(glider.best_glide_mps, 0.0, g.runway.height_m);
+                let sink_td = 0.5_f64.min(0.5 * glide_sink);
+                flare_climb_mps(agl, glider.flare_height_m, glide_sink, sink_td)
+            }),
             flags,
         }
     }

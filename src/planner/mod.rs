@@ -14,7 +14,7 @@ use serde::Serialize;
 use crate::control::{AttitudeTarget, PathFollower};
 use crate::guidance::{Guidance, LandingGeometry, Phase, Runway};
 use crate::model::weather::WindSample;
-use crate::model::{self, flare_climb_mps, GliderState, ModelInput};
+use crate::model::{self, GliderState, ModelInput};
 use crate::params::daemon::SiteSelection;
 use crate::units::wrap_pi;
 pub use setup::Setup;
@@ -90,6 +90,43 @@ pub fn fly(
     t_max_s: f64,
     record_every_s: f64,
 ) -> Flight {
+    let w0 = wind_estimate(start.height_m);
+    let geometry = LandingGeometry::new(runway, start, w0, &setup.glider, &setup.guidance);
+    let pattern = Pattern {
+        guidance: Guidance::new(geometry, start, setup.guidance),
+        follower: PathFollower::new(setup.control),
+    };
+    fly_pattern(
+        setup,
+        start,
+        pattern,
+        wind_estimate,
+        plant_wind,
+        t_max_s,
+        record_every_s,
+    )
+}
+
+/// A landing pattern in progress: the guidance with its phase memory and the
+/// path follower with its integrators. The executive hands its live one to
+/// the re-plan, so the site being flown is predicted as it is being flown
+/// (from mid-loiter, say), not as a fresh start would fly it.
+#[derive(Debug, Clone)]
+pub struct Pattern {
+    pub guidance: Guidance,
+    pub follower: PathFollower,
+}
+
+/// [`fly`] continuing `pattern` from `start`.
+pub fn fly_pattern(
+    setup: &Setup,
+    start: &GliderState,
+    pattern: Pattern,
+    wind_estimate: &mut dyn FnMut(f64) -> [f64; 2],
+    plant_wind: &mut dyn FnMut(f64, f64, f64) -> WindSample,
+    t_max_s: f64,
+    record_every_s: f64,
+) -> Flight {
     let glider = &setup.glider;
     let fine = glider.factors(setup.step_s);
     // Far above the runway in the cruise and the spiral nothing is decided
@@ -101,10 +138,12 @@ pub fn fly(
             .max(setup.step_s),
     );
     let mut s = *start;
-    let w0 = wind_estimate(s.height_m);
-    let geometry = LandingGeometry::new(runway, &s, w0, glider, &setup.guidance);
-    let mut guidance = Guidance::new(geometry, &s, setup.guidance);
-    let mut follower = PathFollower::new(setup.control);
+    let Pattern {
+        mut guidance,
+        mut follower,
+    } = pattern;
+    let geometry = guidance.geometry;
+    let runway = geometry.runway;
     let mut flight = Flight {
         track: Vec::with_capacity(
             ((t_max_s - s.t_s) / record_every_s.max(fine.dt_s)).clamp(16.0, 20_000.0) as usize,
@@ -116,12 +155,10 @@ pub fn fly(
         max_bank_rad: 0.0,
         max_pitch_sp_rad: f64::NEG_INFINITY,
         min_pitch_sp_rad: f64::INFINITY,
-        phases: vec![(Phase::Cruise, s.t_s)],
+        phases: vec![(guidance.phase(), s.t_s)],
         end_t_s: s.t_s,
     };
     let mut next_record = s.t_s;
-    let glide_sink = glider.sink_tas_mps(glider.best_glide_mps, 0.0, runway.height_m);
-    let sink_td = 0.5_f64.min(0.5 * glide_sink);
     while s.t_s < t_max_s {
         let wind_est = wind_estimate(s.height_m);
         let g = guidance.update(&s, wind_est, glider);
@@ -134,9 +171,9 @@ pub fn fly(
             &fine
         };
         let dt = f.dt_s;
-        let target: AttitudeTarget = follower.update(&g, s.course_rad(), s.airspeed_mps, dt);
-        let flare = (g.phase == Phase::Flare)
-            .then(|| flare_climb_mps(g.height_agl_m, glider.flare_height_m, glide_sink, sink_td));
+        let target: AttitudeTarget =
+            follower.update(&g, s.course_rad(), s.airspeed_mps, s.climb_mps, dt);
+        let flare = g.climb_sp_mps;
         let input = ModelInput {
             bank_sp_rad: target.roll_sp_rad,
             airspeed_sp_mps: target.airspeed_sp_mps,
@@ -370,6 +407,36 @@ pub fn fly_steady(
     )
 }
 
+/// [`fly_steady`] from a pattern in progress, or a fresh one.
+fn fly_steady_from(
+    setup: &Setup,
+    start: &GliderState,
+    runway: Runway,
+    pattern: Option<&Pattern>,
+    wind: [f64; 2],
+    max_s: f64,
+    record_every_s: f64,
+) -> Flight {
+    match pattern {
+        None => fly_steady(setup, start, runway, wind, max_s, record_every_s),
+        Some(p) => {
+            let mut plant = move |_, _, _| WindSample {
+                ne_mps: wind,
+                up_mps: 0.0,
+            };
+            fly_pattern(
+                setup,
+                start,
+                p.clone(),
+                &mut |_| wind,
+                &mut plant,
+                start.t_s + max_s,
+                record_every_s,
+            )
+        }
+    }
+}
+
 /// Evaluates one site from `start` in the steady `wind` (north/east, m/s).
 pub fn evaluate(
     setup: &Setup,
@@ -377,11 +444,23 @@ pub fn evaluate(
     wind: [f64; 2],
     c: &Candidate,
 ) -> SiteEvaluation {
+    evaluate_from(setup, start, wind, c, None)
+}
+
+/// [`evaluate`], continuing `pattern` when it is the site being flown.
+pub fn evaluate_from(
+    setup: &Setup,
+    start: &GliderState,
+    wind: [f64; 2],
+    c: &Candidate,
+    pattern: Option<&Pattern>,
+) -> SiteEvaluation {
     let t0 = Instant::now();
-    let flight = fly_steady(
+    let flight = fly_steady_from(
         setup,
         start,
         c.runway,
+        pattern,
         wind,
         setup.max_glide_time_s,
         setup.record_every_s,
@@ -395,10 +474,11 @@ pub fn evaluate(
                 if beyond_reach(setup, start, *w, &c.runway) {
                     return false;
                 }
-                let f = fly_steady(
+                let f = fly_steady_from(
                     &sampler,
                     start,
                     c.runway,
+                    pattern,
                     *w,
                     setup.max_glide_time_s,
                     f64::INFINITY,
@@ -484,10 +564,26 @@ pub fn wind_samples(wind: [f64; 2], k: u32) -> impl Iterator<Item = [f64; 2]> {
 
 /// Evaluates every site in parallel and ranks the feasible ones.
 pub fn plan(setup: &Setup, start: &GliderState, wind: [f64; 2], candidates: &[Candidate]) -> Plan {
+    plan_continuing(setup, start, wind, candidates, None)
+}
+
+/// [`plan`] in flight: candidate `current.0` is the site being flown and is
+/// predicted by continuing its live pattern `current.1`.
+pub fn plan_continuing(
+    setup: &Setup,
+    start: &GliderState,
+    wind: [f64; 2],
+    candidates: &[Candidate],
+    current: Option<(usize, &Pattern)>,
+) -> Plan {
     let t0 = Instant::now();
     let evaluations: Vec<SiteEvaluation> = candidates
         .par_iter()
-        .map(|c| evaluate(setup, start, wind, c))
+        .enumerate()
+        .map(|(i, c)| {
+            let pattern = current.and_then(|(ci, p)| (ci == i).then_some(p));
+            evaluate_from(setup, start, wind, c, pattern)
+        })
         .collect();
     let score = |i: usize| -> f64 {
         let e = &evaluations[i];
@@ -542,9 +638,10 @@ pub fn footprint(
                     bank_ff_rad: 0.0,
                     height_agl_m: s.height_m - ground_height_m,
                     distance_to_go_m: 0.0,
+                    climb_sp_mps: None,
                     flags: Default::default(),
                 };
-                let t = follower.update(&g, s.course_rad(), s.airspeed_mps, dt);
+                let t = follower.update(&g, s.course_rad(), s.airspeed_mps, s.climb_mps, dt);
                 let input = ModelInput {
                     bank_sp_rad: t.roll_sp_rad,
                     airspeed_sp_mps: t.airspeed_sp_mps,
