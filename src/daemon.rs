@@ -541,6 +541,8 @@ pub struct Outputs {
     pub events_tx: Option<mpsc::UnboundedSender<Event>>,
     /// Flight log: every frame in and out, as a rotated `.tlog`.
     pub tlog: Option<TlogWriter>,
+    /// The snapshot, every second, for an in-process observer (the demo).
+    pub status_tx: Option<tokio::sync::watch::Sender<serde_json::Value>>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -553,7 +555,8 @@ pub enum DaemonError {
     },
 }
 
-/// Runs the session over `link` until `shutdown` completes or the link task ends.
+/// Runs the session over `link` until `shutdown` completes or the link task
+/// ends; returns the session as it ended (after its hand-back).
 ///
 /// # Errors
 /// The events file cannot be opened.
@@ -562,7 +565,7 @@ pub async fn run(
     mut link: Link,
     shutdown: impl std::future::Future<Output = ()>,
     mut outputs: Outputs,
-) -> Result<(), DaemonError> {
+) -> Result<Session, DaemonError> {
     let mut events_file = match &outputs.events_file {
         Some(path) => Some(
             File::options()
@@ -631,6 +634,9 @@ pub async fn run(
                     session.log_health(&stats);
                 }
                 write_snapshot(&outputs, &session, &stats);
+                if let Some(tx) = &outputs.status_tx {
+                    let _ = tx.send(session.snapshot(&stats));
+                }
                 if let Some(t) = outputs.tlog.as_mut() {
                     let _ = t.flush();
                 }
@@ -669,7 +675,7 @@ pub async fn run(
             tracing::error!(error = %e, "cannot flush the flight log");
         }
     }
-    Ok(())
+    Ok(session)
 }
 
 /// Appends the session's new events to the events file and the observers.

@@ -8,6 +8,7 @@
 pub mod audit;
 pub mod control;
 pub mod daemon;
+pub mod demo;
 pub mod executive;
 pub mod geo;
 pub mod guidance;

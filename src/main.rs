@@ -93,6 +93,20 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         overrides: Vec<String>,
     },
+    /// Fly an engine-out landing end to end: the bridge's built-in aircraft
+    /// and this daemon over loopback UDP; progress, the report and a plot.
+    Demo {
+        #[arg(long, default_value = "params/masc.toml")]
+        params: PathBuf,
+        #[arg(long, default_value = "params/scenarios/paper-t1-trial1.toml")]
+        scenario: PathBuf,
+        /// Simulated seconds per wall second.
+        #[arg(long, default_value_t = 25.0)]
+        speedup: f64,
+        /// Where to draw the planned and flown tracks.
+        #[arg(long, default_value = "landing.svg")]
+        svg: PathBuf,
+    },
     /// Validate a parameter file (and the profile and sites it names).
     Check {
         #[arg(long)]
@@ -126,6 +140,8 @@ enum CliError {
     },
     #[error("cannot draw the plot: {0}")]
     Plot(String),
+    #[error(transparent)]
+    Demo(#[from] masc::demo::DemoError),
 }
 
 fn parse_overrides(raw: &[String]) -> Result<Vec<(String, String)>, CliError> {
@@ -139,9 +155,10 @@ fn parse_overrides(raw: &[String]) -> Result<Vec<(String, String)>, CliError> {
         .collect()
 }
 
-fn init_logging(format: LogFormat) {
+fn init_logging(format: LogFormat, default_level: &str) {
     use tracing_subscriber::EnvFilter;
-    let filter = EnvFilter::try_from_env("MASC_LOG").unwrap_or_else(|_| EnvFilter::new("info"));
+    let filter =
+        EnvFilter::try_from_env("MASC_LOG").unwrap_or_else(|_| EnvFilter::new(default_level));
     // Colours only for a person at a terminal, never into a log file.
     let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let builder = tracing_subscriber::fmt()
@@ -169,7 +186,13 @@ fn load_all(
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    init_logging(cli.log_format);
+    // The demo tells its story on stdout; the daemon's log would drown it.
+    let level = if matches!(cli.command, Command::Demo { .. }) {
+        "error"
+    } else {
+        "info"
+    };
+    init_logging(cli.log_format, level);
     match real_main(cli.command) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -248,6 +271,7 @@ fn real_main(command: Command) -> Result<(), CliError> {
                     snapshot_file: snapshot,
                     events_tx: None,
                     tlog,
+                    status_tx: None,
                 };
                 daemon::run(
                     Session::with_aircraft(p, aircraft, sites),
@@ -256,6 +280,7 @@ fn real_main(command: Command) -> Result<(), CliError> {
                     outputs,
                 )
                 .await
+                .map(drop)
             })?;
             tracing::info!("masc stopped");
             Ok(())
@@ -321,6 +346,36 @@ fn real_main(command: Command) -> Result<(), CliError> {
             }
             Ok(())
         }
+        Command::Demo {
+            params,
+            scenario,
+            speedup,
+            svg,
+        } => {
+            let report = masc::demo::run(&masc::demo::DemoArgs {
+                params,
+                scenario,
+                speedup,
+                svg,
+            })?;
+            let td = &report["touchdown"];
+            println!(
+                "\nreport (bridge truth): {} on {} — {:.0} m along, {:+.1} m across, heading error {:+.1}°, sink {:.2} m/s; min airspeed {:.1} m/s, max bank {:.1}°",
+                report["outcome"].as_str().unwrap_or("?"),
+                report["site"].as_str().unwrap_or("no runway"),
+                td["along_m"].as_f64().unwrap_or(f64::NAN),
+                td["cross_m"].as_f64().unwrap_or(f64::NAN),
+                td["heading_err_deg"].as_f64().unwrap_or(f64::NAN),
+                td["sink_mps"].as_f64().unwrap_or(f64::NAN),
+                report["min_airspeed_mps"].as_f64().unwrap_or(f64::NAN),
+                report["max_bank_deg"].as_f64().unwrap_or(f64::NAN),
+            );
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&report).unwrap_or_default()
+            );
+            Ok(())
+        }
         Command::Sim {
             params,
             scenario,
@@ -338,7 +393,8 @@ fn real_main(command: Command) -> Result<(), CliError> {
                 })?;
             }
             if let Some(path) = &svg {
-                masc::plot::draw(path, &scenario, &setup, &run).map_err(CliError::Plot)?;
+                masc::plot::draw(path, &scenario, &setup, &(&run).into())
+                    .map_err(CliError::Plot)?;
             }
             if json {
                 println!("{body}");

@@ -9,9 +9,35 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use crate::guidance::Runway;
+use crate::model::GliderState;
 use crate::params::Scenario;
-use crate::planner::{self, TrackPoint};
+use crate::planner::{self, Plan, TrackPoint};
 use crate::sim::{candidates, SimRun};
+
+/// What a plot shows: the plan made at the failure (from `start`) and the
+/// track flown, before (`cruise`) and after the failure (`flown`), all in the
+/// scenario's local frame.
+#[derive(Debug, Clone, Copy)]
+pub struct PlotData<'a> {
+    pub start: &'a GliderState,
+    pub plan: &'a Plan,
+    pub cruise: &'a [TrackPoint],
+    pub flown: &'a [TrackPoint],
+    /// Legend of the flown track.
+    pub flown_label: &'a str,
+}
+
+impl<'a> From<&'a SimRun> for PlotData<'a> {
+    fn from(run: &'a SimRun) -> Self {
+        Self {
+            start: &run.start,
+            plan: &run.plan,
+            cruise: &run.cruise,
+            flown: run.flight.as_ref().map_or(&[], |f| f.track.as_slice()),
+            flown_label: "flown (built-in model, scenario weather)",
+        }
+    }
+}
 
 const PLANNED: [RGBColor; 6] = [
     RGBColor(31, 119, 180),
@@ -55,7 +81,7 @@ pub fn draw(
     path: &Path,
     scenario: &Scenario,
     setup: &planner::Setup,
-    run: &SimRun,
+    run: &PlotData<'_>,
 ) -> Result<(), String> {
     let root = SVGBackend::new(path, (1200, 1000)).into_drawing_area();
     root.fill(&WHITE).map_err(err)?;
@@ -73,7 +99,7 @@ fn draw_map(
     area: &DrawingArea<SVGBackend<'_>, Shift>,
     scenario: &Scenario,
     setup: &planner::Setup,
-    run: &SimRun,
+    run: &PlotData<'_>,
     zoom: bool,
 ) -> Result<(), String> {
     let runways = candidates(scenario);
@@ -86,19 +112,14 @@ fn draw_map(
     let ground = runways
         .first()
         .map_or(scenario.terrain.height_m, |c| c.runway.height_m);
-    let footprint = planner::footprint(setup, &run.start, wind, ground, 72);
+    let footprint = planner::footprint(setup, run.start, wind, ground, 72);
 
     // Bounds over everything drawn, with a margin, equal scale on both axes.
     // Everything on the map in km, (east, north).
     let km = |n: f64, e: f64| (e / 1e3, n / 1e3);
     let mut pts: Vec<(f64, f64)> = Vec::new();
     if zoom {
-        pts.extend(
-            run.flight
-                .iter()
-                .flat_map(|f| f.track.iter())
-                .map(|p| km(p.north_m, p.east_m)),
-        );
+        pts.extend(run.flown.iter().map(|p| km(p.north_m, p.east_m)));
         pts.extend(
             run.plan
                 .chosen()
@@ -221,7 +242,7 @@ fn draw_map(
     let flown: Vec<(f64, f64)> = run
         .cruise
         .iter()
-        .chain(run.flight.iter().flat_map(|f| f.track.iter()))
+        .chain(run.flown.iter())
         .map(|p| km(p.north_m, p.east_m))
         .collect();
     chart
@@ -230,7 +251,7 @@ fn draw_map(
             FLOWN.stroke_width(1),
         )))
         .map_err(err)?
-        .label("flown (built-in model, scenario weather)")
+        .label(run.flown_label)
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], FLOWN.stroke_width(2)));
     chart
         .draw_series(std::iter::once(Circle::new(
@@ -250,7 +271,10 @@ fn draw_map(
 }
 
 /// Height against the distance still to fly, planned and flown.
-fn draw_profile(area: &DrawingArea<SVGBackend<'_>, Shift>, run: &SimRun) -> Result<(), String> {
+fn draw_profile(
+    area: &DrawingArea<SVGBackend<'_>, Shift>,
+    run: &PlotData<'_>,
+) -> Result<(), String> {
     let to_go = |track: &[TrackPoint]| -> Vec<(f64, f64)> {
         // Distance to go = track length from each point to the end.
         let mut out = Vec::with_capacity(track.len());
@@ -266,11 +290,7 @@ fn draw_profile(area: &DrawingArea<SVGBackend<'_>, Shift>, run: &SimRun) -> Resu
     };
     let chosen = run.plan.chosen();
     let planned = chosen.map(|e| to_go(&e.flight.track)).unwrap_or_default();
-    let flown = run
-        .flight
-        .as_ref()
-        .map(|f| to_go(&f.track))
-        .unwrap_or_default();
+    let flown = to_go(run.flown);
     let max_x = planned
         .iter()
         .chain(flown.iter())

@@ -262,7 +262,7 @@ fn sim_draws_an_svg_with_every_site() {
     let (setup, profile) = setup_for(&sc);
     let run = masc::sim::simulate(&setup, &sc, &profile);
     let path = std::env::temp_dir().join(format!("masc-plot-{}.svg", std::process::id()));
-    masc::plot::draw(&path, &sc, &setup, &run).expect("drawn");
+    masc::plot::draw(&path, &sc, &setup, &(&run).into()).expect("drawn");
     let svg = std::fs::read_to_string(&path).unwrap();
     let _ = std::fs::remove_file(&path);
     assert!(svg.starts_with("<svg"));

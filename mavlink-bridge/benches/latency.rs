@@ -30,7 +30,8 @@ fn root() -> std::path::PathBuf {
 fn setup(overrides: &[(String, String)]) -> (Bridge, Session) {
     let sp = root().join(SCENARIO);
     let sc = Scenario::load(&sp).unwrap();
-    let profile = AircraftProfile::load(&root().join("params/aircraft/arduplane-sitl.toml")).unwrap();
+    let profile =
+        AircraftProfile::load(&root().join("params/aircraft/arduplane-sitl.toml")).unwrap();
     let p = DaemonParams::load(&root().join("params/arduplane-sitl.toml"), overrides).unwrap();
     let sites = SiteSet::load(&sp).unwrap();
     let session = Session::with_aircraft(p, profile.clone(), Some(sites));
@@ -38,7 +39,10 @@ fn setup(overrides: &[(String, String)]) -> (Bridge, Session) {
 }
 
 fn is_clock(m: &MavMessage) -> bool {
-    matches!(m, MavMessage::ATTITUDE(_) | MavMessage::GLOBAL_POSITION_INT(_))
+    matches!(
+        m,
+        MavMessage::ATTITUDE(_) | MavMessage::GLOBAL_POSITION_INT(_)
+    )
 }
 
 fn summary(name: &str, mut v: Vec<f64>) {
@@ -74,7 +78,9 @@ fn in_process() -> Vec<f64> {
                 let t0 = Instant::now();
                 let out = session.on_frame(f, now);
                 let dt = t0.elapsed().as_secs_f64();
-                let has_target = out.iter().any(|b| b.len() > 9 && b[0] == 0xFD && b[7..10] == [82, 0, 0]);
+                let has_target = out
+                    .iter()
+                    .any(|b| b.len() > 9 && b[0] == 0xFD && b[7..10] == [82, 0, 0]);
                 if clock && in_control && has_target {
                     samples.push(dt);
                 }
@@ -101,7 +107,11 @@ fn in_process() -> Vec<f64> {
 }
 
 fn over_udp() -> Vec<f64> {
-    let port = UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let port = UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
     let (mut bridge, session) = setup(&[]);
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
@@ -118,12 +128,21 @@ fn over_udp() -> Vec<f64> {
                 max: Duration::from_secs(1),
             },
         );
-        let _ = masc::daemon::run(session, link, async { let _ = stop_rx.await; }, Outputs::default()).await;
+        let _ = masc::daemon::run(
+            session,
+            link,
+            async {
+                let _ = stop_rx.await;
+            },
+            Outputs::default(),
+        )
+        .await;
     });
     std::thread::sleep(Duration::from_millis(200));
     let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
     sock.connect(("127.0.0.1", port)).unwrap();
-    sock.set_read_timeout(Some(Duration::from_millis(1))).unwrap();
+    sock.set_read_timeout(Some(Duration::from_millis(1)))
+        .unwrap();
     let mut enc = FrameEncoder::new(bridge.face.addr());
     let mut dec = FrameDecoder::new();
     let mut buf = [0u8; 2048];

@@ -47,6 +47,10 @@ struct Args {
     /// Write the run's truth as JSON here.
     #[arg(long)]
     report: Option<PathBuf>,
+    /// Write the flown track (truth, 1 Hz) as CSV here: t_s,north_m,east_m,height_m
+    /// in the scenario's local frame.
+    #[arg(long)]
+    track: Option<PathBuf>,
     #[arg(long)]
     xplane: Option<String>,
     /// Which autopilot to play.
@@ -135,7 +139,14 @@ fn run(args: Args) -> Result<(), String> {
         .enable_all()
         .build()
         .map_err(|e| format!("cannot start the runtime: {e}"))?;
-    let report = rt.block_on(fly(bridge, &args))?;
+    let (report, track) = rt.block_on(fly(bridge, &args))?;
+    if let Some(p) = &args.track {
+        let mut csv = String::from("t_s,north_m,east_m,height_m\n");
+        for [t, n, e, h] in track {
+            csv.push_str(&format!("{t:.2},{n:.2},{e:.2},{h:.2}\n"));
+        }
+        std::fs::write(p, csv).map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+    }
     let json = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
     if let Some(p) = &args.report {
         std::fs::write(p, &json).map_err(|e| format!("cannot write {}: {e}", p.display()))?;
@@ -144,7 +155,10 @@ fn run(args: Args) -> Result<(), String> {
     Ok(())
 }
 
-async fn fly(mut bridge: Bridge, args: &Args) -> Result<masc::report::RunReport, String> {
+async fn fly(
+    mut bridge: Bridge,
+    args: &Args,
+) -> Result<(masc::report::RunReport, Vec<[f64; 4]>), String> {
     let backoff = Backoff {
         min: Duration::from_millis(100),
         max: Duration::from_secs(2),
@@ -210,5 +224,5 @@ async fn fly(mut bridge: Bridge, args: &Args) -> Result<masc::report::RunReport,
     tokio::time::sleep(Duration::from_millis(100)).await;
     let r = bridge.report();
     tracing::info!(outcome = ?r.outcome, site = ?r.site, "run complete");
-    Ok(r)
+    Ok((r, std::mem::take(&mut bridge.track)))
 }

@@ -159,3 +159,46 @@ fn px4_face_over_udp_takes_offboard_and_lands() {
     );
     assert!(k.iter().any(|x| x == "takeover"), "{k:?}");
 }
+
+#[test]
+fn masc_demo_flies_end_to_end_and_draws_the_tracks() {
+    let dir = std::env::temp_dir().join(format!("masc-demo-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let svg = dir.join("landing.svg");
+    let _ = std::fs::remove_file(&svg);
+    let out = Command::new(masc_bin())
+        .current_dir(root())
+        .args([
+            "demo",
+            "--params",
+            "params/arduplane-sitl.toml",
+            "--scenario",
+            "params/scenarios/arduplane-sitl-loiter-120m.toml",
+            "--speedup",
+            "20",
+            "--svg",
+        ])
+        .arg(&svg)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for line in [
+        "ENGINE FAILURE declared",
+        "in control: \"GUIDED\"",
+        "phase \"approach\"",
+        "report (bridge truth): landed on strip",
+    ] {
+        assert!(stdout.contains(line), "{line} missing:\n{stdout}");
+    }
+    let drawn = std::fs::read_to_string(&svg).unwrap();
+    assert!(
+        drawn.contains("<svg") && drawn.contains("flown (bridge truth"),
+        "{} bytes",
+        drawn.len()
+    );
+}

@@ -164,6 +164,9 @@ pub struct ExecStatus {
     pub authority: String,
     pub site: Option<String>,
     pub margin_m: Option<f64>,
+    /// From the latest control step.
+    pub height_agl_m: Option<f64>,
+    pub distance_to_go_m: Option<f64>,
     pub stats: ExecStats,
 }
 
@@ -200,6 +203,8 @@ pub struct Executive {
     last_clock_wall: Option<Instant>,
     last_t_s: f64,
     last_refusal: Option<String>,
+    /// The plan made at the failure (plots, reports).
+    first_plan: Option<PlanResult>,
     ground: GroundLink,
     stats: ExecStats,
     out: Vec<MavMessage>,
@@ -244,6 +249,7 @@ impl Executive {
             last_clock_wall: None,
             last_t_s: 0.0,
             last_refusal: None,
+            first_plan: None,
             stats: ExecStats::default(),
             out: Vec::new(),
             notes: Vec::new(),
@@ -260,6 +266,11 @@ impl Executive {
 
     pub fn in_control(&self) -> bool {
         self.authority == Authority::InControl
+    }
+
+    /// The plan made at the failure, with its start state.
+    pub fn first_plan(&self) -> Option<&PlanResult> {
+        self.first_plan.as_ref()
     }
 
     pub fn glide(&self) -> Option<&LiveGlide> {
@@ -280,6 +291,16 @@ impl Executive {
             authority: format!("{:?}", self.authority),
             site: self.glide.as_ref().map(|g| g.site_name.clone()),
             margin_m: self.glide.as_ref().and_then(LiveGlide::margin_m),
+            height_agl_m: self
+                .glide
+                .as_ref()
+                .and_then(|g| g.last())
+                .map(|l| l.0.height_agl_m),
+            distance_to_go_m: self
+                .glide
+                .as_ref()
+                .and_then(|g| g.last())
+                .map(|l| l.0.distance_to_go_m),
             stats,
         }
     }
@@ -450,6 +471,7 @@ impl Executive {
                 };
                 self.say(sev, &text);
                 self.begin_glide(i, &r, state, now);
+                self.first_plan = Some(r);
             }
             Stage::Gliding => self.on_replan(r, sites_json),
             _ => {}
