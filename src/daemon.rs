@@ -339,6 +339,9 @@ impl Session {
                 ));
                 self.telemetry = Some(TelemetryDecoder::new(ap.flavour, &self.params.telemetry));
                 if let Some((profile, sites)) = self.aircraft.take() {
+                    if ap.flavour == crate::link::Flavour::ArduPilot {
+                        explain_bank_clamp(&self.params, &profile);
+                    }
                     self.audit = Some(Audit::new(self.params.clone(), &profile));
                     self.executive = Some(Executive::new(
                         self.params.clone(),
@@ -527,6 +530,21 @@ impl Session {
                 tracing::debug!(stream = h.name, requested_hz = h.requested_hz, observed_hz = h.observed_hz.unwrap_or(f64::NAN), state = ?h.state, "stream");
             }
         }
+    }
+}
+
+/// ArduPlane with STALL_PREVENTION 1 clamps every bank, a forced one too,
+/// to ±25° below AIRSPEED_MIN: say at start-up what this profile plans with
+/// and which autopilot parameter decides it.
+fn explain_bank_clamp(params: &DaemonParams, profile: &AircraftProfile) {
+    let bank_deg = params
+        .envelope
+        .bank_max_deg
+        .min(profile.envelope.bank_max_deg);
+    if bank_deg <= 25.0 + 1e-6 {
+        tracing::info!(bank_max_deg = bank_deg, "planning within ArduPlane's 25° stall-prevention bank clamp; to bank more set STALL_PREVENTION 0 (or lower AIRSPEED_MIN) and raise envelope.bank_max_deg in the aircraft profile");
+    } else {
+        tracing::warn!(bank_max_deg = bank_deg, best_glide_mps = profile.engine_out.best_glide_airspeed_mps, "this profile plans with more than 25° of bank: ArduPlane clamps forced bank to 25° below AIRSPEED_MIN when STALL_PREVENTION is 1 — check that best glide is above AIRSPEED_MIN or set STALL_PREVENTION 0, or the turns will be wider than planned");
     }
 }
 

@@ -255,7 +255,24 @@ impl AircraftProfile {
         let e = &self.envelope;
         c.range("envelope.bank_max_deg", e.bank_max_deg, "deg", 5.0, 75.0);
         c.range("envelope.pitch_min_deg", e.pitch_min_deg, "deg", -60.0, 0.0);
-        c.range("envelope.pitch_max_deg", e.pitch_max_deg, "deg", 0.0, 45.0);
+        // Negative allowed: a nose-heavy model may hold nothing above −2°.
+        c.range(
+            "envelope.pitch_max_deg",
+            e.pitch_max_deg,
+            "deg",
+            -20.0,
+            45.0,
+        );
+        if e.pitch_max_deg <= e.pitch_min_deg {
+            c.invalid(
+                "envelope.pitch_max_deg",
+                e.pitch_max_deg,
+                format!(
+                    "must exceed envelope.pitch_min_deg ({} deg)",
+                    e.pitch_min_deg
+                ),
+            );
+        }
         c.range(
             "envelope.roll_rate_max_degps",
             e.roll_rate_max_degps,

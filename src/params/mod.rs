@@ -5,6 +5,7 @@
 pub mod aircraft;
 pub mod check;
 pub mod daemon;
+pub mod doc;
 pub mod scenario;
 
 use std::path::Path;
