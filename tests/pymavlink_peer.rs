@@ -7,31 +7,13 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::path::Path;
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use common::{free_udp_port, python, terminate};
+
 use serde_json::Value;
-
-fn python() -> PathBuf {
-    if let Ok(p) = std::env::var("MASC_PYTHON") {
-        return PathBuf::from(p);
-    }
-    let venv = common::root().join(".venv/bin/python");
-    assert!(
-        venv.exists(),
-        "no Python with pymavlink: run scripts/test.sh (it makes .venv) or set MASC_PYTHON"
-    );
-    venv
-}
-
-fn free_udp_port() -> u16 {
-    std::net::UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
 
 struct Run {
     peer: Value,
@@ -40,24 +22,6 @@ struct Run {
     /// What pymavlink reads back from masc's flight log: (src system, src
     /// component, message type) counts.
     tlog: Value,
-}
-
-fn terminate(child: &mut Child) {
-    // SIGTERM: masc writes its final snapshot and exits cleanly.
-    let _ = Command::new("kill")
-        .arg("-TERM")
-        .arg(child.id().to_string())
-        .status();
-    let deadline = Instant::now() + Duration::from_secs(10);
-    while Instant::now() < deadline {
-        if let Ok(Some(status)) = child.try_wait() {
-            assert!(status.success(), "masc exited with {status}");
-            return;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let _ = child.kill();
-    panic!("masc did not stop on SIGTERM");
 }
 
 fn fly(flavour: &str, duration_s: f64, extra: &[&str], foreign: bool) -> Run {

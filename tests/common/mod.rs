@@ -2,6 +2,8 @@
 #![allow(dead_code)]
 
 use std::path::PathBuf;
+use std::process::{Child, Command};
+use std::time::{Duration, Instant};
 
 use masc::link::{ComponentAddr, ComponentId, Frame, MavMessage, SystemId};
 use masc::params::DaemonParams;
@@ -46,4 +48,45 @@ pub fn heartbeat(autopilot: MavAutopilot, custom_mode: u32, armed: bool) -> MavM
         system_status: MavState::MAV_STATE_ACTIVE,
         mavlink_version: 3,
     })
+}
+
+/// Python with pymavlink: `.venv/bin/python` (made by scripts/test.sh and
+/// .ci/run) or the interpreter named by MASC_PYTHON.
+pub fn python() -> PathBuf {
+    if let Ok(p) = std::env::var("MASC_PYTHON") {
+        return PathBuf::from(p);
+    }
+    let venv = root().join(".venv/bin/python");
+    assert!(
+        venv.exists(),
+        "no Python with pymavlink: run scripts/test.sh (it makes .venv) or set MASC_PYTHON"
+    );
+    venv
+}
+
+pub fn free_udp_port() -> u16 {
+    std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// SIGTERM, then wait up to 10 s: masc hands back, writes its last snapshot
+/// and exits cleanly.
+pub fn terminate(child: &mut Child) {
+    let _ = Command::new("kill")
+        .arg("-TERM")
+        .arg(child.id().to_string())
+        .status();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while Instant::now() < deadline {
+        if let Ok(Some(status)) = child.try_wait() {
+            assert!(status.success(), "masc exited with {status}");
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let _ = child.kill();
+    panic!("masc did not stop on SIGTERM");
 }
