@@ -52,10 +52,13 @@ struct Flown {
     report: Value,
     events: Vec<Value>,
     bridge_stderr: String,
+    tlog_dir: PathBuf,
 }
 
 fn fly(scenario: &str, params: &str, face: &str, speedup: f64) -> Flown {
     let dir = std::env::temp_dir().join(format!("masc-udp-{}-{}", face, std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     let events = dir.join("events.jsonl");
     let report = dir.join("report.json");
@@ -71,6 +74,8 @@ fn fly(scenario: &str, params: &str, face: &str, speedup: f64) -> Flown {
         .arg(&scenario)
         .arg("--events")
         .arg(&events)
+        .arg("--tlog-dir")
+        .arg(dir.join("tlog"))
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
@@ -100,6 +105,7 @@ fn fly(scenario: &str, params: &str, face: &str, speedup: f64) -> Flown {
         report,
         events,
         bridge_stderr,
+        tlog_dir: dir.join("tlog"),
     }
 }
 
@@ -141,6 +147,88 @@ fn arduplane_face_over_udp_takes_over_and_lands() {
         landed["max_target_gap_s"].as_f64().unwrap() < 0.5,
         "{landed}"
     );
+    // The flight log of the whole closed loop, read back by pymavlink frame
+    // for frame: the same frames, in the same order, with the same stamps.
+    let ours = masc_reads(&f.tlog_dir);
+    let theirs = pymavlink_reads(&f.tlog_dir);
+    assert!(ours.len() > 5000, "{} frames", ours.len());
+    assert_eq!(ours.len(), theirs.len());
+    for (a, b) in ours.iter().zip(&theirs) {
+        assert_eq!((a.1, a.2, a.3), (b.1, b.2, b.3));
+        assert!(a.0.abs_diff(b.0) <= 1, "{a:?} {b:?}");
+    }
+    // Both directions are in it: the daemon's targets and the autopilot's telemetry.
+    assert!(ours.iter().any(|x| x.1 == 82 && x.2 == 1 && x.3 == 191));
+    assert!(ours.iter().any(|x| x.1 == 30 && x.2 == 1 && x.3 == 1));
+}
+
+/// Python with pymavlink (made by scripts/test.sh) or MASC_PYTHON.
+fn python() -> PathBuf {
+    std::env::var_os("MASC_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join(".venv/bin/python"))
+}
+
+/// (timestamp µs, message id, source system, source component) of every
+/// frame, as pymavlink's own tlog reader sees the files of `dir`.
+fn pymavlink_reads(dir: &Path) -> Vec<(u64, u32, u8, u8)> {
+    let script = r#"
+import glob, json, os, sys
+os.environ["MAVLINK20"] = "1"
+from pymavlink import mavutil
+out = []
+for f in sorted(glob.glob(sys.argv[1] + "/*.tlog")):
+    m = mavutil.mavlink_connection(f, dialect="ardupilotmega")
+    while True:
+        msg = m.recv_match()
+        if msg is None:
+            break
+        if msg.get_type() == "BAD_DATA":
+            out.append([0, -1, 0, 0])
+            continue
+        out.append([round(msg._timestamp * 1e6), msg.get_msgId(), msg.get_srcSystem(), msg.get_srcComponent()])
+print(json.dumps(out))
+"#;
+    let out = Command::new(python())
+        .args(["-c", script])
+        .arg(dir)
+        .output()
+        .expect("python with pymavlink");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: Vec<(u64, i64, u8, u8)> = serde_json::from_slice(&out.stdout).unwrap();
+    v.into_iter()
+        .map(|(t, id, s, c)| {
+            assert!(id >= 0, "pymavlink could not decode a frame masc logged");
+            (t, id as u32, s, c)
+        })
+        .collect()
+}
+
+/// The same, read by masc's own reader.
+fn masc_reads(dir: &Path) -> Vec<(u64, u32, u8, u8)> {
+    use mavlink::Message;
+    let mut files: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.sort();
+    let mut out = Vec::new();
+    for f in files {
+        let bytes = std::fs::read(&f).unwrap();
+        for r in masc::link::tlog::TlogReader::new(&bytes) {
+            out.push((
+                r.wall_us,
+                r.frame.message.message_id(),
+                r.frame.source.system.0,
+                r.frame.source.component.0,
+            ));
+        }
+    }
+    out
 }
 
 #[test]
