@@ -5,6 +5,7 @@
 
 pub mod face;
 pub mod inprocess;
+pub mod jsbsim;
 pub mod plant;
 pub mod world;
 
@@ -32,4 +33,21 @@ pub fn profile_path(scenario: &Path, name: &str, aircraft_dir: Option<&Path>) ->
                 .join("../params/aircraft")
                 .join(file)
         })
+}
+
+/// The Python that runs the JSBSim helper: `explicit`, else `$MASC_PYTHON`,
+/// else the repository's `.venv/bin/python` (scripts/test.sh makes it with
+/// jsbsim), else `python3`.
+pub fn python(explicit: Option<&str>) -> String {
+    if let Some(p) = explicit {
+        return p.to_string();
+    }
+    if let Ok(p) = std::env::var("MASC_PYTHON") {
+        return p;
+    }
+    let venv = Path::new(env!("CARGO_MANIFEST_DIR")).join("../.venv/bin/python");
+    if venv.exists() {
+        return venv.to_string_lossy().into_owned();
+    }
+    "python3".into()
 }

@@ -75,6 +75,10 @@ struct Args {
     /// Give up waiting for the daemon after this long, s.
     #[arg(long, default_value_t = 30.0)]
     wait_timeout: f64,
+    /// Python with the `jsbsim` package (default: $MASC_PYTHON, else the
+    /// repository's .venv, else python3).
+    #[arg(long)]
+    python: Option<String>,
     /// Log format: text or json.
     #[arg(long, default_value = "text")]
     log_format: String,
@@ -103,14 +107,11 @@ fn main() -> ExitCode {
 
 fn run(args: Args) -> Result<(), String> {
     let scenario = Scenario::load(&args.scenario).map_err(|e| e.to_string())?;
-    match args.sim {
-        Sim::Builtin => {}
-        other => {
-            return Err(format!(
-                "the {other:?} backend is not built yet; scenario `{}` is valid, nothing was flown (use --sim builtin)",
-                scenario.name
-            ))
-        }
+    if args.sim == Sim::Xplane {
+        return Err(format!(
+            "the X-Plane backend is not built yet; scenario `{}` is valid, nothing was flown (use --sim builtin or jsbsim)",
+            scenario.name
+        ));
     }
     if !(args.speedup.is_finite() && args.speedup > 0.0 && args.speedup <= 1000.0) {
         return Err(format!(
@@ -134,7 +135,13 @@ fn run(args: Args) -> Result<(), String> {
         stall_prevention: !args.no_stall_prevention,
         ..BridgeOptions::default()
     };
-    let bridge = Bridge::new(scenario, profile, &opts);
+    let bridge = match args.sim {
+        Sim::Jsbsim => {
+            let python = mavlink_bridge::python(args.python.as_deref());
+            Bridge::jsbsim(scenario, profile, &opts, &python).map_err(|e| e.to_string())?
+        }
+        _ => Bridge::new(scenario, profile, &opts),
+    };
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -219,6 +226,9 @@ async fn fly(
             // Far behind (a slow machine): do not try to catch up in a burst.
             next = now;
         }
+    }
+    if let Some(why) = bridge.broken() {
+        return Err(format!("the simulator failed: {why}"));
     }
     // A moment for the last frames to leave.
     tokio::time::sleep(Duration::from_millis(100)).await;

@@ -66,6 +66,15 @@ pub trait Plant {
     /// The engine runs again (a restart, fuel back).
     fn restore_engine(&mut self);
     fn name(&self) -> &'static str;
+    /// Weight on wheels, if the simulator knows (else the world compares
+    /// the height with the ground).
+    fn on_ground(&self) -> Option<bool> {
+        None
+    }
+    /// The simulator failed (a dead helper process): the run must end.
+    fn broken(&self) -> Option<String> {
+        None
+    }
 }
 
 /// MASC's point-mass glider as a plant.

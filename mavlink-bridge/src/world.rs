@@ -72,8 +72,41 @@ pub struct Bridge {
 }
 
 impl Bridge {
+    /// A run on the built-in plant.
     pub fn new(scenario: Scenario, profile: AircraftProfile, opts: &BridgeOptions) -> Self {
-        let frame = scenario.frame();
+        let start = Self::start_state(&scenario);
+        let plant = Builtin::new(&profile, start, scenario.origin.alt_m);
+        Self::with_plant(scenario, profile, opts, Box::new(plant))
+    }
+
+    /// A run on JSBSim through its helper, started with `python`.
+    ///
+    /// # Errors
+    /// The helper cannot start or JSBSim cannot trim the initial state.
+    pub fn jsbsim(
+        scenario: Scenario,
+        profile: AircraftProfile,
+        opts: &BridgeOptions,
+        python: &str,
+    ) -> Result<Self, crate::jsbsim::JsbsimError> {
+        let s = Self::start_state(&scenario);
+        let weather = WindField::new(&scenario.weather, s.height_m, scenario.terrain.height_m);
+        let start = crate::jsbsim::JsbsimStart {
+            frame: scenario.frame(),
+            north_m: s.north_m,
+            east_m: s.east_m,
+            height_m: s.height_m,
+            heading_rad: s.heading_rad,
+            airspeed_mps: s.airspeed_mps,
+            terrain_height_m: scenario.terrain.height_m,
+            wind_ne_mps: weather.mean_ne_mps(s.height_m),
+        };
+        let plant = crate::jsbsim::Jsbsim::new(python, &start, &profile, STEP_S)?;
+        Ok(Self::with_plant(scenario, profile, opts, Box::new(plant)))
+    }
+
+    /// The scenario's initial state, engine running, in its local frame.
+    fn start_state(scenario: &Scenario) -> GliderState {
         let i = scenario.initial;
         let heading = wrap_pi(scenario.initial_heading_rad());
         let weather = WindField::new(&scenario.weather, i.height_m, scenario.terrain.height_m);
@@ -82,7 +115,7 @@ impl Bridge {
             i.airspeed_mps,
             scenario.origin.alt_m + i.height_m,
         );
-        let start = GliderState {
+        GliderState {
             t_s: 0.0,
             north_m: i.north_m,
             east_m: i.east_m,
@@ -92,8 +125,19 @@ impl Bridge {
             airspeed_mps: i.airspeed_mps,
             climb_mps: 0.0,
             vel_ne_mps: [v_tas * heading.cos() + w[0], v_tas * heading.sin() + w[1]],
-        };
-        let plant = Builtin::new(&profile, start, scenario.origin.alt_m);
+        }
+    }
+
+    pub fn with_plant(
+        scenario: Scenario,
+        profile: AircraftProfile,
+        opts: &BridgeOptions,
+        plant: Box<dyn Plant + Send>,
+    ) -> Self {
+        let frame = scenario.frame();
+        let i = scenario.initial;
+        let heading = wrap_pi(scenario.initial_heading_rad());
+        let weather = WindField::new(&scenario.weather, i.height_m, scenario.terrain.height_m);
         let cfg = FaceConfig {
             airspeed_min_mps: opts.airspeed_min_mps,
             stall_prevention: opts.stall_prevention,
@@ -142,7 +186,7 @@ impl Bridge {
         };
         let noise = opts.noise.then(|| Rng::new(scenario.weather.seed ^ 0x5EED));
         Self {
-            plant: Box::new(plant),
+            plant,
             face,
             weather,
             frame,
@@ -171,6 +215,11 @@ impl Bridge {
 
     pub fn finished(&self) -> bool {
         self.finished
+    }
+
+    /// Why the simulator could not go on, if it could not.
+    pub fn broken(&self) -> Option<String> {
+        self.plant.broken()
     }
 
     /// The report; final once [`Bridge::finished`].
@@ -254,6 +303,11 @@ impl Bridge {
         self.plant.step(&demand, wind, STEP_S);
         self.t_s = t + STEP_S;
         let truth = self.plant.truth();
+        if std::env::var_os("BRIDGE_TRACE").is_some()
+            && ((self.t_s / 10.0).floor() - (t / 10.0).floor()) >= 1.0
+        {
+            eprintln!("TRACE t {:.0} h {:.0} vz {:.2} V {:.1} Vt {:.1} roll {:.1} pitch {:.1} rpm {:.0} mode {}", self.t_s, truth.height_m, truth.vel_ned_mps[2], truth.airspeed_mps, truth.true_airspeed_mps, truth.roll_rad.to_degrees(), truth.pitch_rad.to_degrees(), truth.rpm, self.face.mode_name());
+        }
         if ((self.t_s / 1.0).floor() - (t / 1.0).floor()) >= 1.0 || self.track.is_empty() {
             self.track
                 .push([self.t_s, truth.north_m, truth.east_m, truth.height_m]);
@@ -269,7 +323,15 @@ impl Bridge {
             r.min_pitch_deg = r.min_pitch_deg.min(truth.pitch_rad.to_degrees());
         }
         let mut extra = Vec::new();
-        if truth.height_m <= ground {
+        if self.plant.broken().is_some() {
+            self.finished = true;
+            return Vec::new();
+        }
+        let contact = match self.plant.on_ground() {
+            Some(wow) => wow || truth.height_m <= ground - 2.0,
+            None => truth.height_m <= ground,
+        };
+        if contact {
             let contact = Contact {
                 t_s: self.t_s,
                 north_m: truth.north_m,

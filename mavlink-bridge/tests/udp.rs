@@ -56,7 +56,11 @@ struct Flown {
 }
 
 fn fly(scenario: &str, params: &str, face: &str, speedup: f64) -> Flown {
-    let dir = std::env::temp_dir().join(format!("masc-udp-{}-{}", face, std::process::id()));
+    fly_sim(scenario, params, face, speedup, "builtin")
+}
+
+fn fly_sim(scenario: &str, params: &str, face: &str, speedup: f64, sim: &str) -> Flown {
+    let dir = std::env::temp_dir().join(format!("masc-udp-{sim}-{face}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
@@ -81,7 +85,7 @@ fn fly(scenario: &str, params: &str, face: &str, speedup: f64) -> Flown {
         .spawn()
         .unwrap();
     let bridge = Command::new(env!("CARGO_BIN_EXE_mavlink-bridge"))
-        .args(["--sim", "builtin", "--face", face, "--scenario"])
+        .args(["--sim", sim, "--face", face, "--scenario"])
         .arg(&scenario)
         .args(["--mavlink", &format!("udpout:127.0.0.1:{port}")])
         .args(["--speedup", &speedup.to_string()])
@@ -289,4 +293,82 @@ fn masc_demo_flies_end_to_end_and_draws_the_tracks() {
         "{} bytes",
         drawn.len()
     );
+}
+
+/// The report's schema (../shared/INTERFACES.md): every field, its type, its
+/// allowed values.
+fn check_report_schema(r: &Value) {
+    let obj = r.as_object().expect("an object");
+    for key in [
+        "scenario",
+        "backend",
+        "outcome",
+        "site",
+        "failure_t_s",
+        "touchdown",
+        "min_airspeed_mps",
+        "max_bank_deg",
+        "max_pitch_deg",
+        "min_pitch_deg",
+    ] {
+        assert!(obj.contains_key(key), "{key} missing: {r:#}");
+    }
+    assert!(r["scenario"].is_string() && r["backend"].is_string());
+    assert!(["landed", "crashed", "timeout"].contains(&r["outcome"].as_str().unwrap()));
+    assert!(r["site"].is_null() || r["site"].is_string());
+    for key in [
+        "failure_t_s",
+        "min_airspeed_mps",
+        "max_bank_deg",
+        "max_pitch_deg",
+        "min_pitch_deg",
+    ] {
+        assert!(
+            r[key].as_f64().is_some_and(f64::is_finite),
+            "{key}: {}",
+            r[key]
+        );
+    }
+    match &r["touchdown"] {
+        Value::Null => assert_eq!(r["outcome"], "timeout"),
+        td => {
+            for key in [
+                "t_s",
+                "along_m",
+                "cross_m",
+                "heading_err_deg",
+                "sink_mps",
+                "airspeed_mps",
+                "bank_deg",
+            ] {
+                assert!(
+                    td[key].as_f64().is_some_and(f64::is_finite),
+                    "touchdown.{key}: {td}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn jsbsim_over_udp_flies_paper_trial1_end_to_end_onto_site1() {
+    let f = fly_sim(
+        "params/scenarios/paper-t1-trial1.toml",
+        "params/masc.toml",
+        "ardupilot",
+        // The autopilot's 3 s timeout is simulated time: at N× it is 3/N s of
+        // wall time, and the daemon on a loaded 2-core machine must never
+        // pause that long. 12× keeps it at 0.25 s.
+        12.0,
+        "jsbsim",
+    );
+    check_report_schema(&f.report);
+    assert_eq!(f.report["backend"], "jsbsim");
+    let k = kinds(&f);
+    assert_eq!(
+        f.report["outcome"], "landed",
+        "{:#}\n{k:?}\n{}",
+        f.report, f.bridge_stderr
+    );
+    assert_eq!(f.report["site"], "site1");
 }

@@ -205,6 +205,10 @@ pub struct Executive {
     last_refusal: Option<String>,
     /// The plan made at the failure (plots, reports).
     first_plan: Option<PlanResult>,
+    /// Sites left because a re-plan found them unreachable: not taken again
+    /// for this failure while another is feasible (the wind that made them
+    /// unreachable is usually still blowing; no flip-flopping).
+    abandoned: Vec<usize>,
     ground: GroundLink,
     stats: ExecStats,
     out: Vec<MavMessage>,
@@ -250,6 +254,7 @@ impl Executive {
             last_t_s: 0.0,
             last_refusal: None,
             first_plan: None,
+            abandoned: Vec::new(),
             stats: ExecStats::default(),
             out: Vec::new(),
             notes: Vec::new(),
@@ -382,6 +387,7 @@ impl Executive {
         if matches!(self.stage, Stage::Gliding) && self.authority != Authority::Idle {
             return;
         }
+        self.abandoned.clear();
         self.stage = Stage::Monitoring;
         self.authority = Authority::Idle;
         self.glide = None;
@@ -580,7 +586,14 @@ impl Executive {
         let mut switched_to = None;
         let mut why = None;
         if !e_cur.feasible && !committed {
-            if let Some((i, pick_why)) = self.pick(&r.plan.evaluations, r.plan.chosen) {
+            let abandoned = &self.abandoned;
+            let ctx = self.context.clone();
+            let chosen = ctx.as_ref().and_then(|c| {
+                crate::planner::rank(&c.setup, &r.plan.evaluations, &c.candidates, |i| {
+                    i != cur && !abandoned.contains(&i)
+                })
+            });
+            if let Some((i, pick_why)) = self.pick(&r.plan.evaluations, chosen) {
                 let e_new = &r.plan.evaluations[i];
                 // A feasible site always beats an infeasible one; between two
                 // infeasible ones, only a clearly better margin is worth a
@@ -588,7 +601,7 @@ impl Executive {
                 let min_margin = self.params.planner.arrival_margin_min_m;
                 let better = e_new.feasible
                     || miss_m(e_new, min_margin) < miss_m(e_cur, min_margin) - SWITCH_HYSTERESIS_M;
-                if i != cur && better {
+                if i != cur && better && !self.abandoned.contains(&i) {
                     switched_to = Some(i);
                     why = Some(format!(
                         "{}: {}; {}",
@@ -620,6 +633,9 @@ impl Executive {
             let Some(ctx) = self.context.clone() else {
                 return;
             };
+            if !self.abandoned.contains(&cur) {
+                self.abandoned.push(cur);
+            }
             let e = &r.plan.evaluations[i];
             let why = why.unwrap_or_default();
             tracing::warn!(from = %e_cur.site, to = %e.site, why = %why, "switching landing site");

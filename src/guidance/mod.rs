@@ -84,6 +84,11 @@ pub struct GuidanceConfig {
     pub final_length_turn_radii: f64,
     /// Where on the runway to touch down, as a fraction of its length.
     pub touchdown_frac: f64,
+    /// The final is planned this much steeper than the still-air glide
+    /// (0.1 = 10 %): the aircraft starts it high and flies off the excess
+    /// with speed, so turbulence and sink it did not predict leave it on the
+    /// glide path instead of short of the runway.
+    pub final_slope_margin_frac: f64,
 }
 
 /// Why guidance fell back: raised, never fatal.
@@ -173,7 +178,8 @@ impl LandingGeometry {
         let (vg_final, clamped) = ground_speed_along(runway.dir(), v_tas_low, wind);
         let (vg_down, clamped_down) = ground_speed_along(-runway.dir(), v_tas_low, wind);
         flags.cannot_align = clamped || clamped_down;
-        let final_slope = sink_low / vg_final;
+        let glide_slope = sink_low / vg_final;
+        let final_slope = glide_slope * (1.0 + cfg.final_slope_margin_frac.max(0.0));
         let downwind_slope = sink_low / vg_down;
 
         // The exponential flare floats past the glide path's ground point: aim
@@ -181,7 +187,7 @@ impl LandingGeometry {
         let sink_td = 0.5_f64.min(0.5 * sink_low);
         let tau = glider.flare_height_m / (sink_low - sink_td).max(0.3);
         let t_flare = tau * (1.0 + glider.flare_height_m / (tau * sink_td)).ln();
-        let float_m = (vg_final * t_flare - glider.flare_height_m / final_slope).max(0.0);
+        let float_m = (vg_final * t_flare - glider.flare_height_m / glide_slope).max(0.0);
         let target_along = cfg.touchdown_frac * runway.length_m;
         let aim_along = (target_along - float_m).clamp(0.0, runway.length_m);
         let aim = runway.threshold_ne_m + aim_along * runway.dir();

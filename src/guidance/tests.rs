@@ -17,6 +17,7 @@ fn cfg() -> GuidanceConfig {
         hysteresis_m: 10.0,
         final_length_turn_radii: 5.0,
         touchdown_frac: 0.25,
+        final_slope_margin_frac: 0.0,
     }
 }
 

@@ -111,6 +111,7 @@ pub struct GuidanceParams {
     pub phase_hysteresis_m: f64,
     pub final_length_turn_radii: f64,
     pub touchdown_frac: f64,
+    pub final_slope_margin_frac: f64,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -462,6 +463,13 @@ impl DaemonParams {
             "deg",
             5.0,
             90.0,
+        );
+        c.range(
+            "guidance.final_slope_margin_frac",
+            g.final_slope_margin_frac,
+            "",
+            0.0,
+            0.5,
         );
         c.range(
             "guidance.phase_hysteresis_m",

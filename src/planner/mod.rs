@@ -585,26 +585,36 @@ pub fn plan_continuing(
             evaluate_from(setup, start, wind, c, pattern)
         })
         .collect();
-    let score = |i: usize| -> f64 {
-        let e = &evaluations[i];
-        match setup.selection {
-            SiteSelection::ShortestTime => {
-                e.landing_time_s.unwrap_or(f64::INFINITY) + candidates[i].cost_s
-            }
-            // Larger margin first; the cost turns seconds into metres at the glide's sink rate.
-            SiteSelection::LargestMargin => {
-                -e.arrival_margin_m.unwrap_or(f64::NEG_INFINITY) + candidates[i].cost_s * 4.0
-            }
-        }
-    };
-    let chosen = (0..evaluations.len())
-        .filter(|&i| evaluations[i].feasible)
-        .min_by(|&a, &b| score(a).total_cmp(&score(b)));
+    let chosen = rank(setup, &evaluations, candidates, |_| true);
     Plan {
         evaluations,
         chosen,
         compute_time_s: t0.elapsed().as_secs_f64(),
     }
+}
+
+/// The best feasible site among those `allowed`, by the setup's selection
+/// rule (shortest landing time plus the site's cost, or largest margin).
+pub fn rank(
+    setup: &Setup,
+    evaluations: &[SiteEvaluation],
+    candidates: &[Candidate],
+    allowed: impl Fn(usize) -> bool,
+) -> Option<usize> {
+    let score = |i: usize| -> f64 {
+        let e = &evaluations[i];
+        let cost_s = candidates.get(i).map_or(0.0, |c| c.cost_s);
+        match setup.selection {
+            SiteSelection::ShortestTime => e.landing_time_s.unwrap_or(f64::INFINITY) + cost_s,
+            // Larger margin first; the cost turns seconds into metres at the glide's sink rate.
+            SiteSelection::LargestMargin => {
+                -e.arrival_margin_m.unwrap_or(f64::NEG_INFINITY) + cost_s * 4.0
+            }
+        }
+    };
+    (0..evaluations.len())
+        .filter(|&i| evaluations[i].feasible && allowed(i))
+        .min_by(|&a, &b| score(a).total_cmp(&score(b)))
 }
 
 /// The ground points reachable from `start` in the steady `wind`: for each of

@@ -58,6 +58,7 @@ impl Setup {
                 hysteresis_m: p.guidance.phase_hysteresis_m,
                 final_length_turn_radii: p.guidance.final_length_turn_radii,
                 touchdown_frac: p.guidance.touchdown_frac,
+                final_slope_margin_frac: p.guidance.final_slope_margin_frac,
             },
             control: ControlConfig {
                 course_kp: p.control.course_kp_rad_per_rad,

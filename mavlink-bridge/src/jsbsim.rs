@@ -1,0 +1,398 @@
+//! The JSBSim backend: JSBSim's flight dynamics (the `jsbsim` package from
+//! PyPI with its c172p) driven through a small Python helper
+//! (`jsbsim/helper.py`) on a line protocol over pipes, lock-stepped: one
+//! round trip per bridge step, as fast as the CPU allows.
+//!
+//! Why a helper rather than JSBSim's own TCP `<input port>`: the helper runs
+//! the module directly (measured here: 600 s of c172p in 0.6 s of CPU), needs
+//! no edited copy of the aircraft file, opens no socket (the input port binds
+//! every interface), and fails loudly on a bad command instead of silently.
+//!
+//! The bridge's own low-level loops turn the autopilot's roll and pitch
+//! targets into aileron and elevator, and keep the turn coordinated with
+//! the rudder (sideslip to zero) — as an autopilot's attitude controller would.
+//!
+//! Scenario → JSBSim: origin + initial north/east → `ic/lat-geod-deg`,
+//! `ic/long-gc-deg`; origin alt + initial height → `ic/h-sl-ft`; terrain
+//! height → `ic/terrain-elevation-ft`; heading → `ic/psi-true-deg`; airspeed
+//! → `ic/vc-kts`; the weather (steady wind, shear with height, gusts,
+//! turbulence: MASC's [`WindField`](masc::model::weather::WindField), seeded
+//! by `weather.seed`) → `atmosphere/wind-{north,east,down}-fps` every step;
+//! the failure → `fcs/mixture-cmd-norm` 0 (fuel cut: the engine stops and the
+//! propeller spins down as measured); a recovery → mixture back.
+
+use std::io::{BufRead, BufReader, Write};
+use std::path::PathBuf;
+use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
+
+use masc::geo::{Geodetic, LocalFrame, LocalPosition};
+use masc::model::weather::WindSample;
+use masc::units::{wrap_pi, G_MPS2};
+
+use crate::plant::{Demand, PitchDemand, Plant, Truth};
+
+#[derive(Debug, thiserror::Error)]
+pub enum JsbsimError {
+    #[error("cannot start the JSBSim helper with {python}: {source} (install it: python3 -m venv .venv && .venv/bin/pip install jsbsim)")]
+    Spawn {
+        python: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("the JSBSim helper failed: {0}")]
+    Helper(String),
+}
+
+/// Where the scenario starts, for the helper's initial conditions.
+#[derive(Debug, Clone, Copy)]
+pub struct JsbsimStart {
+    pub frame: LocalFrame,
+    pub north_m: f64,
+    pub east_m: f64,
+    pub height_m: f64,
+    pub heading_rad: f64,
+    pub airspeed_mps: f64,
+    pub terrain_height_m: f64,
+    pub wind_ne_mps: [f64; 2],
+}
+
+/// JSBSim's integration step, s (about; set to divide the bridge's step).
+const JSBSIM_DT_S: f64 = 0.01;
+/// Gains of the bridge's attitude loops for the c172p (normalised surface
+/// per radian, per rad/s).
+/// Roll: bank error → roll-rate target (1/s), limited (rad/s) as ArduPlane's
+/// roll controller limits it; rate error → aileron (per rad/s).
+const ROLL_ANGLE_K: f64 = 2.0;
+const ROLL_RATE_MAX_RADPS: f64 = 0.35;
+const ROLL_RATE_K: f64 = 1.5;
+const PITCH_KP: f64 = 3.0;
+const PITCH_KI: f64 = 1.0;
+const PITCH_KD: f64 = 1.2;
+const YAW_K_BETA: f64 = 4.0;
+const YAW_K_R: f64 = 0.6;
+/// Height hold (AUTO, LOITER): pitch per metre of error and per m/s of climb.
+const HOLD_K_H: f64 = 0.004;
+const HOLD_K_VZ: f64 = 0.03;
+/// Airspeed by pitch when the engine cannot help, rad per m/s.
+const SPEED_K: f64 = 0.02;
+
+pub struct Jsbsim {
+    child: Child,
+    stdin: ChildStdin,
+    stdout: BufReader<ChildStdout>,
+    frame: LocalFrame,
+    origin_alt_m: f64,
+    /// JSBSim iterations per bridge step.
+    per_step: u32,
+    cruise_throttle: f64,
+    mixture: f64,
+    pitch_trim_rad: f64,
+    engine_running: bool,
+    pitch_integral: f64,
+    hold_height_m: Option<f64>,
+    best_glide_mps: f64,
+    best_glide_pitch_rad: f64,
+    truth: Truth,
+    wow: bool,
+    beta_rad: f64,
+    /// Body rates p, q, r, rad/s.
+    rates_radps: [f64; 3],
+    /// The helper died: the run ends (the world reports it).
+    pub failed: Option<String>,
+    line: String,
+}
+
+impl Jsbsim {
+    /// Starts the helper with `python` and trims the aircraft at `start`.
+    ///
+    /// # Errors
+    /// The helper cannot start, JSBSim is not installed, or it answers nonsense.
+    pub fn new(
+        python: &str,
+        start: &JsbsimStart,
+        profile: &masc::params::AircraftProfile,
+        step_s: f64,
+    ) -> Result<Self, JsbsimError> {
+        let helper = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("jsbsim/helper.py");
+        let mut child = Command::new(python)
+            .arg(&helper)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .map_err(|source| JsbsimError::Spawn {
+                python: python.to_string(),
+                source,
+            })?;
+        let stdin = child
+            .stdin
+            .take()
+            .ok_or_else(|| JsbsimError::Helper("no stdin".into()))?;
+        let stdout = BufReader::new(
+            child
+                .stdout
+                .take()
+                .ok_or_else(|| JsbsimError::Helper("no stdout".into()))?,
+        );
+        let origin_alt_m = start.frame.origin().alt_m;
+        let g = start.frame.geodetic_from_local(&LocalPosition {
+            north_m: start.north_m,
+            east_m: start.east_m,
+            height_m: start.height_m,
+        });
+        let mut me = Self {
+            child,
+            stdin,
+            stdout,
+            frame: start.frame,
+            origin_alt_m,
+            per_step: 1,
+            cruise_throttle: profile.engine.cruise_throttle_frac,
+            mixture: 1.0,
+            pitch_trim_rad: 0.0,
+            engine_running: true,
+            pitch_integral: 0.0,
+            hold_height_m: None,
+            best_glide_mps: profile.engine_out.best_glide_airspeed_mps,
+            best_glide_pitch_rad: profile.engine_out.best_glide_pitch_deg.to_radians(),
+            truth: Truth {
+                t_s: 0.0,
+                north_m: start.north_m,
+                east_m: start.east_m,
+                height_m: start.height_m,
+                vel_ned_mps: [0.0; 3],
+                roll_rad: 0.0,
+                pitch_rad: 0.0,
+                yaw_rad: start.heading_rad,
+                yaw_rate_radps: 0.0,
+                airspeed_mps: start.airspeed_mps,
+                true_airspeed_mps: start.airspeed_mps,
+                rpm: 0.0,
+                accel_x_mps2: 0.0,
+                wind_ne_mps: start.wind_ne_mps,
+            },
+            wow: false,
+            beta_rad: 0.0,
+            rates_radps: [0.0; 3],
+            failed: None,
+            line: String::new(),
+        };
+        // 100 Hz, a whole number of iterations per bridge step.
+        let per_step = (step_s / JSBSIM_DT_S).round().max(1.0);
+        let init = serde_json::json!({
+            "model": "c172p",
+            "dt_s": step_s / per_step,
+            "lat_deg": g.lat_deg(),
+            "lon_deg": g.lon_deg(),
+            "h_sl_m": g.alt_m,
+            "psi_deg": masc::units::wrap_2pi(start.heading_rad).to_degrees(),
+            "vc_mps": start.airspeed_mps,
+            "terrain_sl_m": origin_alt_m + start.terrain_height_m,
+            "throttle": profile.engine.cruise_throttle_frac,
+            "wind_ned_mps": [start.wind_ne_mps[0], start.wind_ne_mps[1], 0.0],
+        });
+        let reply = me.call(&format!("init {init}"))?;
+        let v: Vec<f64> = reply
+            .strip_prefix("ok ")
+            .ok_or_else(|| JsbsimError::Helper(reply.clone()))?
+            .split_whitespace()
+            .filter_map(|x| x.parse().ok())
+            .collect();
+        if v.len() < 5 {
+            return Err(JsbsimError::Helper(format!("bad init reply: {reply}")));
+        }
+        me.per_step = ((step_s / v[0]).round() as u32).max(1);
+        if (f64::from(me.per_step) * v[0] - step_s).abs() > 1e-9 {
+            return Err(JsbsimError::Helper(format!(
+                "JSBSim runs at dt {} s, which does not divide the bridge step {step_s} s",
+                v[0]
+            )));
+        }
+        me.cruise_throttle = v[1];
+        me.mixture = v[2];
+        me.pitch_trim_rad = v[4];
+        // One zero-length read of the state.
+        me.exchange(0, [0.0; 3], me.cruise_throttle, [0.0; 3])?;
+        Ok(me)
+    }
+
+    fn call(&mut self, cmd: &str) -> Result<String, JsbsimError> {
+        writeln!(self.stdin, "{cmd}").map_err(|e| JsbsimError::Helper(e.to_string()))?;
+        self.stdin
+            .flush()
+            .map_err(|e| JsbsimError::Helper(e.to_string()))?;
+        self.line.clear();
+        let n = self
+            .stdout
+            .read_line(&mut self.line)
+            .map_err(|e| JsbsimError::Helper(e.to_string()))?;
+        if n == 0 {
+            return Err(JsbsimError::Helper("the helper exited".into()));
+        }
+        if self.line.starts_with("error") {
+            return Err(JsbsimError::Helper(self.line.trim().to_string()));
+        }
+        Ok(self.line.trim().to_string())
+    }
+
+    fn exchange(
+        &mut self,
+        n: u32,
+        surfaces: [f64; 3],
+        throttle: f64,
+        wind_ned: [f64; 3],
+    ) -> Result<(), JsbsimError> {
+        let mixture = if self.engine_running {
+            self.mixture
+        } else {
+            0.0
+        };
+        let reply = self.call(&format!(
+            "step {n} {:.5} {:.5} {:.5} {:.4} {:.3} {:.4} {:.4} {:.4}",
+            surfaces[0],
+            surfaces[1],
+            surfaces[2],
+            throttle,
+            mixture,
+            wind_ned[0],
+            wind_ned[1],
+            wind_ned[2]
+        ))?;
+        let v: Vec<f64> = reply
+            .split_whitespace()
+            .filter_map(|x| x.parse().ok())
+            .collect();
+        if v.len() < 20 {
+            return Err(JsbsimError::Helper(format!("bad state: {reply}")));
+        }
+        let g = Geodetic::from_deg(v[1], v[2], v[3]);
+        let local = self.frame.local_from_geodetic(&g);
+        let dt = (v[0] - self.truth.t_s).max(1e-6);
+        let yaw = wrap_pi(v[9]);
+        self.truth = Truth {
+            t_s: v[0],
+            north_m: local.north_m,
+            east_m: local.east_m,
+            height_m: v[3] - self.origin_alt_m,
+            vel_ned_mps: [v[4], v[5], v[6]],
+            roll_rad: v[7],
+            pitch_rad: v[8],
+            yaw_rad: yaw,
+            yaw_rate_radps: wrap_pi(yaw - self.truth.yaw_rad) / dt,
+            airspeed_mps: v[13],
+            true_airspeed_mps: v[14],
+            rpm: v[15],
+            accel_x_mps2: v[16],
+            wind_ne_mps: [wind_ned[0], wind_ned[1]],
+        };
+        self.wow = v[17] > 0.5;
+        self.beta_rad = v[19];
+        self.rates_radps = [v[10], v[11], v[12]];
+        Ok(())
+    }
+
+    /// The step with its error: a dead helper ends the run (the world
+    /// reports it), it never panics.
+    fn try_step(&mut self, d: &Demand, wind: WindSample, dt_s: f64) -> Result<(), JsbsimError> {
+        let t = self.truth;
+        let climb = -t.vel_ned_mps[2];
+        // Pitch target from the demand.
+        let pitch_sp = match d.pitch {
+            PitchDemand::Attitude { pitch_sp_rad } => {
+                self.hold_height_m = None;
+                pitch_sp_rad
+            }
+            PitchDemand::HoldHeight { airspeed_sp_mps } => {
+                let h0 = *self.hold_height_m.get_or_insert(t.height_m);
+                let base = if self.engine_running {
+                    self.pitch_trim_rad
+                } else {
+                    // No thrust: the nose comes up to hold height, speed bleeds
+                    // until the floor, then it trades height for speed.
+                    self.pitch_trim_rad + SPEED_K * (t.airspeed_mps - airspeed_sp_mps).min(0.0)
+                };
+                base + HOLD_K_H * (h0 - t.height_m) - HOLD_K_VZ * climb
+            }
+            PitchDemand::Glide => {
+                self.hold_height_m = None;
+                self.best_glide_pitch_rad + SPEED_K * (t.airspeed_mps - self.best_glide_mps)
+            }
+        }
+        .clamp((-25f64).to_radians(), 20f64.to_radians());
+        let [p, q, r] = self.rates_radps;
+        let rate_sp = (ROLL_ANGLE_K * (d.bank_sp_rad - t.roll_rad))
+            .clamp(-ROLL_RATE_MAX_RADPS, ROLL_RATE_MAX_RADPS);
+        let aileron = (ROLL_RATE_K * (rate_sp - p)).clamp(-1.0, 1.0);
+        let e = pitch_sp - t.pitch_rad;
+        if e.abs() < 0.3 {
+            self.pitch_integral = (self.pitch_integral + e * dt_s).clamp(-0.3, 0.3);
+        }
+        // Positive elevator command pitches the c172p nose down.
+        let elevator =
+            -(PITCH_KP * e + PITCH_KI * self.pitch_integral - PITCH_KD * q).clamp(-1.0, 1.0);
+        // Coordinated turn: the yaw rate of a level turn at this bank, and no sideslip.
+        let r_turn = G_MPS2 * t.roll_rad.tan() / t.true_airspeed_mps.max(5.0);
+        let rudder = (-YAW_K_BETA * self.beta_rad + YAW_K_R * (r_turn - r)).clamp(-1.0, 1.0);
+        let throttle = if self.engine_running {
+            match d.pitch {
+                PitchDemand::HoldHeight { .. } => self.cruise_throttle,
+                _ => d.throttle_frac.min(self.cruise_throttle),
+            }
+        } else {
+            d.throttle_frac
+        };
+        self.exchange(
+            self.per_step,
+            [aileron, elevator, rudder],
+            throttle,
+            [wind.ne_mps[0], wind.ne_mps[1], -wind.up_mps],
+        )
+    }
+}
+
+impl Plant for Jsbsim {
+    fn step(&mut self, demand: &Demand, wind: WindSample, dt_s: f64) {
+        if self.failed.is_some() {
+            return;
+        }
+        if let Err(e) = self.try_step(demand, wind, dt_s) {
+            tracing::error!(error = %e, "JSBSim helper failed; the run ends");
+            self.failed = Some(e.to_string());
+        }
+    }
+
+    fn truth(&self) -> Truth {
+        self.truth
+    }
+
+    fn fail_engine(&mut self, _thrust_fraction: f64) {
+        // A fuel cut: the engine stops, the propeller spins down as measured.
+        // (A partial failure would need a power limit JSBSim's piston model
+        // has no property for; it is flown as a stop.)
+        self.engine_running = false;
+    }
+
+    fn restore_engine(&mut self) {
+        self.engine_running = true;
+    }
+
+    fn name(&self) -> &'static str {
+        "jsbsim"
+    }
+
+    fn on_ground(&self) -> Option<bool> {
+        Some(self.wow)
+    }
+
+    fn broken(&self) -> Option<String> {
+        self.failed.clone()
+    }
+}
+
+impl Drop for Jsbsim {
+    fn drop(&mut self) {
+        let _ = writeln!(self.stdin, "quit");
+        let _ = self.stdin.flush();
+        let _ = self.child.wait();
+    }
+}
