@@ -3,6 +3,7 @@
 //! run; [`face`] is the autopilot (ArduPlane or PX4 semantics, as measured);
 //! [`plant`] is the airframe (the built-in point-mass glider).
 
+pub mod campaign;
 pub mod face;
 pub mod inprocess;
 pub mod jsbsim;

@@ -1,0 +1,70 @@
+//! `masc-campaign`: N random engine-out scenarios flown closed loop in
+//! parallel, summarised as Markdown and SVG (see `mavlink_bridge::campaign`).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, ValueEnum};
+use mavlink_bridge::campaign::{self, Backend, CampaignArgs};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Sim {
+    Builtin,
+    Jsbsim,
+}
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "masc-campaign",
+    version,
+    about = "Random engine-out scenarios, flown and summarised"
+)]
+struct Args {
+    /// Number of scenarios.
+    #[arg(long, default_value_t = 50)]
+    n: usize,
+    /// Campaign seed: the same seed draws the same scenarios.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    #[arg(long, value_enum, default_value = "jsbsim")]
+    sim: Sim,
+    #[arg(long, default_value = "params/masc.toml")]
+    params: PathBuf,
+    /// Where summary.md, results.json, the SVGs and the scenario files go.
+    #[arg(long, default_value = "campaign")]
+    out: PathBuf,
+    /// Python with jsbsim (default: $MASC_PYTHON, the repository's .venv, python3).
+    #[arg(long)]
+    python: Option<String>,
+}
+
+fn main() -> ExitCode {
+    let a = Args::parse();
+    let args = CampaignArgs {
+        n: a.n,
+        seed: a.seed,
+        backend: match a.sim {
+            Sim::Builtin => Backend::Builtin,
+            Sim::Jsbsim => Backend::Jsbsim {
+                python: mavlink_bridge::python(a.python.as_deref()),
+            },
+        },
+        params: a.params,
+        out_dir: a.out.clone(),
+    };
+    match campaign::run(&args) {
+        Ok(results) => {
+            let ok = results.iter().filter(|c| c.success).count();
+            println!(
+                "{ok}/{} successful; summary: {}",
+                results.len(),
+                a.out.join("summary.md").display()
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,492 @@
+//! The validation campaign: N random engine-out problems nobody tuned for —
+//! position, height, heading, failure time, wind from any direction up to
+//! 25 kt, turbulence, gusts, shear, one to six sites — each flown closed
+//! loop (daemon session + bridge in one process, real MAVLink frames), in
+//! parallel, on the built-in plant or JSBSim; then a Markdown summary and
+//! SVG plots a person can read at a glance.
+//!
+//! Every scenario is written out as a scenario file, so a worst case is
+//! re-flown with `mavlink-bridge --scenario <that file>` or `masc demo`.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use masc::daemon::Session;
+use masc::model::weather::Rng;
+use masc::params::{AircraftProfile, DaemonParams, Scenario, SiteSet};
+use masc::report::Outcome;
+use plotters::prelude::*;
+use rayon::prelude::*;
+
+use crate::inprocess;
+use crate::world::{Bridge, BridgeOptions};
+
+/// Which plant flies the campaign.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Backend {
+    Builtin,
+    Jsbsim { python: String },
+}
+
+#[derive(Debug, Clone)]
+pub struct CampaignArgs {
+    pub n: usize,
+    pub seed: u64,
+    pub backend: Backend,
+    pub params: PathBuf,
+    pub out_dir: PathBuf,
+}
+
+/// One flown scenario.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct CaseResult {
+    pub index: usize,
+    pub seed: u64,
+    pub scenario_file: PathBuf,
+    /// Some site was feasible at the failure.
+    pub any_feasible: bool,
+    /// The site chosen at the failure was predicted feasible.
+    pub chosen_feasible: bool,
+    pub intended: Option<String>,
+    pub outcome: Outcome,
+    pub site: Option<String>,
+    pub along_m: Option<f64>,
+    pub cross_m: Option<f64>,
+    pub heading_err_deg: Option<f64>,
+    pub sink_mps: Option<f64>,
+    pub min_airspeed_over_stall: f64,
+    pub max_bank_deg: f64,
+    pub predicted_s: Option<f64>,
+    pub flown_s: Option<f64>,
+    pub detection_s: Option<f64>,
+    pub switches: usize,
+    /// Met every validation criterion on the intended site.
+    pub success: bool,
+    pub why_not: Option<String>,
+}
+
+/// Vehicle time at the bridge's scenario start (its boot offset).
+const BOOT_OFFSET_S: f64 = 120.0;
+
+/// A random scenario, as a scenario file's text (deterministic in `seed`).
+pub fn random_scenario(index: usize, seed: u64, aircraft: &str) -> String {
+    let mut r = Rng::new(seed);
+    let mut u = |a: f64, b: f64| a + (b - a) * r.uniform();
+    let terrain = u(0.0, 400.0);
+    let height = terrain + u(800.0, 3500.0);
+    let bearing = u(0.0, std::f64::consts::TAU);
+    let dist = u(2_000.0, 18_000.0);
+    let (north, east) = (dist * bearing.cos(), dist * bearing.sin());
+    let heading = u(0.0, 360.0);
+    let failure_at = u(5.0, 30.0);
+    let wind_from = u(0.0, 360.0);
+    let wind_kts = u(0.0, 25.0);
+    let turbulence = u(0.0, 30.0);
+    let gust = u(0.0, 10.0);
+    let shear = u(-45.0, 45.0);
+    let n_sites = 1 + (u(0.0, 5.999) as usize);
+    let mut text = format!(
+        "# Campaign case {index}, seed {seed}: drawn at random by mavlink-bridge's campaign.\n\
+         name = \"campaign-{index:03}\"\naircraft = \"{aircraft}\"\nduration_s = 2400.0\n\n\
+         [origin]\nlat_deg = 40.7\nlon_deg = -74.0\nalt_m = 0.0\n\n[terrain]\nheight_m = {terrain:.1}\n\n\
+         [initial]\nnorth_m = {north:.1}\neast_m = {east:.1}\nheight_m = {height:.1}\nheading_deg = {heading:.1}\nairspeed_mps = 50.0\n\n\
+         [failure]\nat_s = {failure_at:.1}\nkind = \"stop\"\n\n\
+         [weather]\nwind_from_deg = {wind_from:.1}\nwind_speed_kts = {wind_kts:.1}\nturbulence_pct = {turbulence:.1}\n\
+         gust_increase_kts = {gust:.1}\nwind_shear_deg = {shear:.1}\nseed = {seed}\n"
+    );
+    for s in 0..n_sites {
+        // Sites scattered within 14 km of the origin, any runway heading.
+        let b = u(0.0, std::f64::consts::TAU);
+        let d = u(0.0, 14_000.0);
+        let _ = write!(
+            text,
+            "\n[[site]]\nname = \"site{}\"\nnorth_m = {:.1}\neast_m = {:.1}\nrunway_heading_deg = {:.1}\nlength_m = {:.0}\nwidth_m = 30.0\n",
+            s + 1,
+            d * b.cos(),
+            d * b.sin(),
+            u(0.0, 360.0),
+            u(900.0, 1600.0)
+        );
+    }
+    text
+}
+
+/// Flies one case.
+fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
+    let seed = args.seed.wrapping_mul(1_000_003).wrapping_add(index as u64);
+    let p = DaemonParams::load(&args.params, &[]).map_err(|e| e.to_string())?;
+    let profile = AircraftProfile::load(&p.aircraft_path()).map_err(|e| e.to_string())?;
+    let aircraft = p.planner.aircraft.clone();
+    let dir = args.out_dir.join("scenarios");
+    std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
+    let file = dir.join(format!("campaign-{index:03}.toml"));
+    std::fs::write(&file, random_scenario(index, seed, &aircraft)).map_err(|e| e.to_string())?;
+    let scenario = Scenario::load(&file).map_err(|e| e.to_string())?;
+    let sites = SiteSet::load(&file).map_err(|e| e.to_string())?;
+    let stall = profile.engine_out.stall_speed_mps;
+    let session = Session::with_aircraft(p, profile.clone(), Some(sites));
+    let opts = BridgeOptions::default();
+    let bridge = match &args.backend {
+        Backend::Builtin => Bridge::new(scenario.clone(), profile, &opts),
+        Backend::Jsbsim { python } => {
+            Bridge::jsbsim(scenario.clone(), profile, &opts, python).map_err(|e| e.to_string())?
+        }
+    };
+    let run = inprocess::fly(bridge, session);
+    let sel = run.events.iter().find(|e| e.event == "site_selected");
+    let chosen_feasible = sel.is_some_and(|e| e.detail["feasible"] == true);
+    let any_feasible = sel.is_some_and(|e| {
+        e.detail["sites"]
+            .as_array()
+            .is_some_and(|a| a.iter().any(|s| s["feasible"] == true))
+    });
+    let intended = run
+        .events
+        .iter()
+        .rev()
+        .find(|e| e.event == "site_switched")
+        .map(|e| e.detail["to"].as_str().unwrap_or("").to_string())
+        .or_else(|| sel.and_then(|e| e.detail["site"].as_str().map(str::to_string)));
+    let failure_vehicle_s = BOOT_OFFSET_S + scenario.failure.at_s;
+    let detection_s = run
+        .events
+        .iter()
+        .find(|e| e.event == "engine_failure")
+        .and_then(|e| e.t_s)
+        .map(|t| t - failure_vehicle_s);
+    let predicted_s = sel.and_then(|e| e.detail["predicted_landing_time_s"].as_f64());
+    let td = run.report.touchdown;
+    let flown_s = match (td, sel.and_then(|e| e.t_s)) {
+        (Some(td), Some(t_sel)) => Some(td.t_s + BOOT_OFFSET_S - t_sel),
+        _ => None,
+    };
+    let site = run.report.site.clone();
+    let site_spec = scenario
+        .sites()
+        .into_iter()
+        .find(|s| Some(&s.name) == site.as_ref());
+    let mut why_not = Vec::new();
+    if run.report.outcome != Outcome::Landed {
+        why_not.push(format!("{:?}", run.report.outcome));
+    }
+    if site.is_some() && site != intended {
+        why_not.push(format!("landed on {site:?}, intended {intended:?}"));
+    }
+    if let (Some(td), Some(s)) = (td, &site_spec) {
+        if !(0.0..=s.length_m / 2.0).contains(&td.along_m) {
+            why_not.push(format!("along {:.0} m", td.along_m));
+        }
+        if td.cross_m.abs() > s.width_m / 4.0 {
+            why_not.push(format!("cross {:+.1} m", td.cross_m));
+        }
+        if td.heading_err_deg.abs() > 10.0 {
+            why_not.push(format!("heading {:+.1}°", td.heading_err_deg));
+        }
+        if td.sink_mps > 2.5 {
+            why_not.push(format!("sink {:.2} m/s", td.sink_mps));
+        }
+    }
+    if run.report.min_airspeed_mps < 1.1 * stall {
+        why_not.push(format!("airspeed {:.1} m/s", run.report.min_airspeed_mps));
+    }
+    if run.report.max_bank_deg > 31.0 {
+        why_not.push(format!("bank {:.1}°", run.report.max_bank_deg));
+    }
+    Ok(CaseResult {
+        index,
+        seed,
+        scenario_file: file,
+        any_feasible,
+        chosen_feasible,
+        intended,
+        outcome: run.report.outcome,
+        site,
+        along_m: td.map(|t| t.along_m),
+        cross_m: td.map(|t| t.cross_m),
+        heading_err_deg: td.map(|t| t.heading_err_deg),
+        sink_mps: td.map(|t| t.sink_mps),
+        min_airspeed_over_stall: run.report.min_airspeed_mps / stall,
+        max_bank_deg: run.report.max_bank_deg,
+        predicted_s,
+        flown_s,
+        detection_s,
+        switches: run
+            .events
+            .iter()
+            .filter(|e| e.event == "site_switched")
+            .count(),
+        success: why_not.is_empty(),
+        why_not: (!why_not.is_empty()).then(|| why_not.join("; ")),
+    })
+}
+
+/// Wilson score interval for `k` successes in `n`, 95 %.
+pub fn wilson(k: usize, n: usize) -> (f64, f64) {
+    if n == 0 {
+        return (0.0, 1.0);
+    }
+    let (k, n, z) = (k as f64, n as f64, 1.96_f64);
+    let p = k / n;
+    let c = (p + z * z / (2.0 * n)) / (1.0 + z * z / n);
+    let h = z * ((p * (1.0 - p) + z * z / (4.0 * n)) / n).sqrt() / (1.0 + z * z / n);
+    (c - h, c + h)
+}
+
+/// Flies the campaign, writes `summary.md`, `results.json`, `touchdowns.svg`
+/// and `prediction.svg` into `out_dir`; returns the results.
+///
+/// # Errors
+/// A case that cannot be set up (bad parameters, no JSBSim), or an
+/// unwritable output directory.
+pub fn run(args: &CampaignArgs) -> Result<Vec<CaseResult>, String> {
+    std::fs::create_dir_all(&args.out_dir).map_err(|e| e.to_string())?;
+    let done = AtomicUsize::new(0);
+    let ok = AtomicUsize::new(0);
+    let t0 = std::time::Instant::now();
+    let mut results: Vec<CaseResult> = (0..args.n)
+        .into_par_iter()
+        .map(|i| {
+            let r = fly_case(args, i);
+            let d = done.fetch_add(1, Ordering::Relaxed) + 1;
+            if r.as_ref().is_ok_and(|c| c.success) {
+                ok.fetch_add(1, Ordering::Relaxed);
+            }
+            eprintln!(
+                "[{d}/{}] case {i}: {}  ({} successes, {:.0} s)",
+                args.n,
+                match &r {
+                    Ok(c) if c.success => "ok".to_string(),
+                    Ok(c) => c.why_not.clone().unwrap_or_default(),
+                    Err(e) => format!("error: {e}"),
+                },
+                ok.load(Ordering::Relaxed),
+                t0.elapsed().as_secs_f64()
+            );
+            r
+        })
+        .collect::<Result<_, _>>()?;
+    results.sort_by_key(|c| c.index);
+    let wall_s = t0.elapsed().as_secs_f64();
+    std::fs::write(
+        args.out_dir.join("results.json"),
+        serde_json::to_string_pretty(&results).map_err(|e| e.to_string())?,
+    )
+    .map_err(|e| e.to_string())?;
+    draw_touchdowns(&args.out_dir.join("touchdowns.svg"), &results)?;
+    draw_prediction(&args.out_dir.join("prediction.svg"), &results)?;
+    std::fs::write(
+        args.out_dir.join("summary.md"),
+        summary(args, &results, wall_s),
+    )
+    .map_err(|e| e.to_string())?;
+    Ok(results)
+}
+
+fn pct(x: f64) -> String {
+    format!("{:.1} %", 100.0 * x)
+}
+
+fn quantile(mut v: Vec<f64>, q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+fn summary(args: &CampaignArgs, r: &[CaseResult], wall_s: f64) -> String {
+    let mut s = String::new();
+    let backend = match &args.backend {
+        Backend::Builtin => "built-in",
+        Backend::Jsbsim { .. } => "JSBSim c172p",
+    };
+    let _ = writeln!(
+        s,
+        "# MASC campaign: {} random scenarios on {backend}\n",
+        r.len()
+    );
+    let _ = writeln!(
+        s,
+        "Seed {}, parameters `{}`, {:.0} s wall. Each case: the daemon's session and the bridge (ArduPilot face) in one process, real MAVLink frames; scenario files in `scenarios/`.\n",
+        args.seed,
+        args.params.display(),
+        wall_s
+    );
+    let reachable: Vec<&CaseResult> = r.iter().filter(|c| c.any_feasible).collect();
+    let k = reachable.iter().filter(|c| c.success).count();
+    let (lo, hi) = wilson(k, reachable.len());
+    let _ = writeln!(
+        s,
+        "**Success** (landed on the intended site meeting every criterion: first half of the runway, within a quarter of its width, heading ≤ 10°, sink ≤ 2.5 m/s, airspeed ≥ 1.1 × stall, bank ≤ 31°), among the {} cases where some site was feasible at the failure: **{k}/{} = {}** (95 % Wilson interval {}–{}).\n",
+        reachable.len(),
+        reachable.len(),
+        pct(k as f64 / reachable.len().max(1) as f64),
+        pct(lo),
+        pct(hi)
+    );
+    let none = r.len() - reachable.len();
+    let none_landed = r
+        .iter()
+        .filter(|c| !c.any_feasible && c.outcome == Outcome::Landed && c.site.is_some())
+        .count();
+    let _ = writeln!(
+        s,
+        "No site feasible at the failure: {none} cases (flown to the nearest miss anyway; {none_landed} of them still landed on a runway).\n"
+    );
+    // Confusion: chosen site predicted feasible × landed on it.
+    let count = |f: &dyn Fn(&CaseResult) -> bool| r.iter().filter(|c| f(c)).count();
+    let landed_on =
+        |c: &CaseResult| c.outcome == Outcome::Landed && c.site.is_some() && c.site == c.intended;
+    let _ = writeln!(s, "| chosen site | landed on it | did not |\n|---|---|---|");
+    let _ = writeln!(
+        s,
+        "| predicted feasible | {} | {} |",
+        count(&|c| c.chosen_feasible && landed_on(c)),
+        count(&|c| c.chosen_feasible && !landed_on(c))
+    );
+    let _ = writeln!(
+        s,
+        "| predicted infeasible | {} | {} |\n",
+        count(&|c| !c.chosen_feasible && landed_on(c)),
+        count(&|c| !c.chosen_feasible && !landed_on(c))
+    );
+    let errs: Vec<f64> = r
+        .iter()
+        .filter_map(|c| Some(100.0 * (c.flown_s? - c.predicted_s?) / c.predicted_s?))
+        .filter(|x| x.is_finite())
+        .collect();
+    let abs: Vec<f64> = errs.iter().map(|x| x.abs()).collect();
+    let det: Vec<f64> = r.iter().filter_map(|c| c.detection_s).collect();
+    let _ = writeln!(
+        s,
+        "**Landing-time prediction** (at the failure, against flown; {} cases): median error {:+.1} %, median |error| {:.1} %, 95th percentile |error| {:.1} %, within 5 %: {}.\n",
+        errs.len(),
+        quantile(errs.clone(), 0.5),
+        quantile(abs.clone(), 0.5),
+        quantile(abs.clone(), 0.95),
+        pct(abs.iter().filter(|x| **x <= 5.0).count() as f64 / abs.len().max(1) as f64)
+    );
+    let _ = writeln!(
+        s,
+        "**Detection latency** (engine failure declared after the cut): median {:.2} s, max {:.2} s.\n",
+        quantile(det.clone(), 0.5),
+        quantile(det, 1.0)
+    );
+    let _ = writeln!(s, "Plots: `touchdowns.svg` (along/across the runway), `prediction.svg` (error distribution).\n");
+    let mut worst: Vec<&CaseResult> = r.iter().filter(|c| !c.success).collect();
+    worst.sort_by(|a, b| a.any_feasible.cmp(&b.any_feasible).reverse());
+    let _ = writeln!(s, "## Failed cases (re-fly with the scenario file)\n\n| case | seed | feasible at failure | outcome | why | file |\n|---|---|---|---|---|---|");
+    for c in worst.iter().take(20) {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {:?} | {} | `{}` |",
+            c.index,
+            c.seed,
+            c.any_feasible,
+            c.outcome,
+            c.why_not.as_deref().unwrap_or(""),
+            c.scenario_file.display()
+        );
+    }
+    s
+}
+
+fn draw_touchdowns(path: &Path, r: &[CaseResult]) -> Result<(), String> {
+    let root = SVGBackend::new(path, (900, 500)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            "touchdowns: along and across the runway",
+            ("sans-serif", 18),
+        )
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(50)
+        .build_cartesian_2d(-200.0..1200.0, -20.0..20.0)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc("along from the threshold (m)")
+        .y_desc("right of the centreline (m)")
+        .draw()
+        .map_err(|e| e.to_string())?;
+    let pts = |ok: bool| {
+        r.iter()
+            .filter(move |c| c.success == ok)
+            .filter_map(|c| {
+                Some((
+                    c.along_m?.clamp(-199.0, 1199.0),
+                    c.cross_m?.clamp(-19.5, 19.5),
+                ))
+            })
+            .collect::<Vec<_>>()
+    };
+    chart
+        .draw_series(
+            pts(true)
+                .into_iter()
+                .map(|p| Circle::new(p, 3, GREEN.filled())),
+        )
+        .map_err(|e| e.to_string())?
+        .label("success")
+        .legend(|(x, y)| Circle::new((x, y), 3, GREEN.filled()));
+    chart
+        .draw_series(
+            pts(false)
+                .into_iter()
+                .map(|p| Circle::new(p, 3, RED.filled())),
+        )
+        .map_err(|e| e.to_string())?
+        .label("failed a criterion")
+        .legend(|(x, y)| Circle::new((x, y), 3, RED.filled()));
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| e.to_string())?;
+    root.present().map_err(|e| e.to_string())
+}
+
+fn draw_prediction(path: &Path, r: &[CaseResult]) -> Result<(), String> {
+    let errs: Vec<f64> = r
+        .iter()
+        .filter_map(|c| Some(100.0 * (c.flown_s? - c.predicted_s?) / c.predicted_s?))
+        .filter(|x| x.is_finite())
+        .collect();
+    let mut bins = [0u32; 20]; // −10 % … +10 %, 1 % wide (outside clamped)
+    for e in &errs {
+        let i = ((e + 10.0).floor() as i64).clamp(0, 19) as usize;
+        bins[i] += 1;
+    }
+    let top = f64::from(*bins.iter().max().unwrap_or(&1)).max(1.0);
+    let root = SVGBackend::new(path, (900, 400)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            "landing time: flown against predicted at the failure",
+            ("sans-serif", 18),
+        )
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(40)
+        .build_cartesian_2d(-10.0..10.0, 0.0..top * 1.1)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc("error (%), outside ±10 % in the end bins")
+        .y_desc("cases")
+        .draw()
+        .map_err(|e| e.to_string())?;
+    chart
+        .draw_series(bins.iter().enumerate().map(|(i, n)| {
+            let x0 = i as f64 - 10.0;
+            Rectangle::new(
+                [(x0 + 0.05, 0.0), (x0 + 0.95, f64::from(*n))],
+                BLUE.filled(),
+            )
+        }))
+        .map_err(|e| e.to_string())?;
+    root.present().map_err(|e| e.to_string())
+}
