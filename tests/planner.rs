@@ -67,6 +67,8 @@ fn site_four_follows_the_glide_ratio() {
     let (mut setup, _) = setup_for(&sc);
     let better = masc::model::Polar::new(35.0, 11.5, &[], &[]);
     setup.glider.polar = better;
+    // The nominal glide only: the robustness check is another question.
+    setup.min_wind_success_frac = 0.0;
     let (_, plan) = masc::sim::plan_scenario(&setup, &sc);
     let site4 = plan.evaluations.iter().find(|e| e.site == "site4").unwrap();
     assert!(site4.feasible, "{:?}", site4.reason);

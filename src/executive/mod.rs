@@ -1099,6 +1099,10 @@ fn miss_m(e: &SiteEvaluation, min_margin_m: f64) -> f64 {
         Some(I::MarginTooSmall { margin_m, min_m }) => (min_m - margin_m).max(0.0),
         Some(I::LandsShort { by_m }) | Some(I::OvershootsRunway { by_m }) => min_margin_m + by_m,
         Some(I::CannotAlign { cross_m }) => min_margin_m + cross_m.abs(),
+        // A crabbed touchdown is survivable: ranked like a thin margin.
+        Some(I::CrosswindTooStrong { crab_deg }) => crab_deg.abs(),
+        // Lands in the estimate, not in every sample around it.
+        Some(I::NotRobust { wind_success_frac }) => min_margin_m * (1.0 - wind_success_frac),
         Some(I::EnvelopeViolated { .. }) | Some(I::Timeout { .. }) => f64::INFINITY,
     }
 }

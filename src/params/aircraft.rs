@@ -103,6 +103,9 @@ pub struct TouchdownLimits {
     pub sink_max_mps: f64,
     pub bank_max_deg: f64,
     pub pitch_min_deg: f64,
+    /// Largest crab (nose against the runway) at contact: the planner calls a
+    /// runway whose crosswind needs more infeasible.
+    pub crab_max_deg: f64,
 }
 
 impl AircraftProfile {
@@ -352,6 +355,7 @@ impl AircraftProfile {
         let t = &self.touchdown;
         c.range("touchdown.sink_max_mps", t.sink_max_mps, "m/s", 0.1, 10.0);
         c.range("touchdown.bank_max_deg", t.bank_max_deg, "deg", 1.0, 45.0);
+        c.range("touchdown.crab_max_deg", t.crab_max_deg, "deg", 1.0, 90.0);
         c.range(
             "touchdown.pitch_min_deg",
             t.pitch_min_deg,

@@ -138,6 +138,7 @@ pub struct PlannerParams {
     pub max_glide_time_s: f64,
     pub selection: SiteSelection,
     pub wind_samples: u32,
+    pub min_wind_success_frac: f64,
 }
 
 /// The executive: when and how the daemon takes and gives back control.
@@ -548,6 +549,13 @@ impl DaemonParams {
             7200.0,
         );
         c.range_int("planner.wind_samples", p.wind_samples.into(), "", 1, 256);
+        c.range(
+            "planner.min_wind_success_frac",
+            p.min_wind_success_frac,
+            "",
+            0.0,
+            1.0,
+        );
 
         let x = &self.executive;
         c.range(

@@ -246,6 +246,17 @@ pub enum Infeasible {
         margin_m: f64,
         min_m: f64,
     },
+    /// Crabbed more than the profile's `touchdown.crab_max_deg` at touchdown: the
+    /// crosswind is too strong for this runway (the autopilot cannot de-crab
+    /// through roll and pitch targets alone).
+    CrosswindTooStrong {
+        crab_deg: f64,
+    },
+    /// Lands in the estimated wind, but in too few of the wind samples
+    /// around it.
+    NotRobust {
+        wind_success_frac: f64,
+    },
     Timeout {
         after_s: f64,
     },
@@ -262,6 +273,14 @@ impl std::fmt::Display for Infeasible {
                 write!(f, "cannot align: {cross_m:+.0} m off the centreline")
             }
             Infeasible::EnvelopeViolated { what } => write!(f, "envelope violated: {what}"),
+            Infeasible::NotRobust { wind_success_frac } => write!(
+                f,
+                "lands in only {:.0} % of the wind samples",
+                100.0 * wind_success_frac
+            ),
+            Infeasible::CrosswindTooStrong { crab_deg } => {
+                write!(f, "crosswind: {crab_deg:+.0}° of crab at touchdown")
+            }
             Infeasible::MarginTooSmall { margin_m, min_m } => {
                 write!(
                     f,
@@ -305,6 +324,11 @@ pub fn judge(setup: &Setup, flight: &Flight, runway: &Runway) -> Option<Infeasib
     if td.cross_m.abs() > runway.width_m / 2.0 {
         return Some(Infeasible::CannotAlign {
             cross_m: td.cross_m,
+        });
+    }
+    if td.heading_err_rad.abs() > setup.crab_max_rad {
+        return Some(Infeasible::CrosswindTooStrong {
+            crab_deg: td.heading_err_rad.to_degrees(),
         });
     }
     if let Some(m) = flight.margin_m {
@@ -488,6 +512,15 @@ pub fn evaluate_from(
             .count();
         ok as f64 / setup.wind_samples as f64
     });
+    // Robust feasibility: the nominal flight lands, and so do enough of the
+    // flights in the wind samples around the estimate (the estimate is not
+    // the wind the aircraft will meet on the way down).
+    let verdict = match (verdict, wind_success_frac) {
+        (None, Some(f)) if f < setup.min_wind_success_frac => Some(Infeasible::NotRobust {
+            wind_success_frac: f,
+        }),
+        (v, _) => v,
+    };
     SiteEvaluation {
         site: c.name.clone(),
         feasible: verdict.is_none(),

@@ -24,6 +24,11 @@ pub struct Setup {
     /// Track decimation for reports and plots, s.
     pub record_every_s: f64,
     pub min_airspeed_frac_of_stall: f64,
+    /// A site is feasible only if at least this share of the wind samples
+    /// around the estimate also land.
+    pub min_wind_success_frac: f64,
+    /// Largest crab at touchdown (the profile's), rad.
+    pub crab_max_rad: f64,
 }
 
 impl Setup {
@@ -80,6 +85,8 @@ impl Setup {
             wind_samples: p.planner.wind_samples,
             record_every_s: 1.0,
             min_airspeed_frac_of_stall: MIN_AIRSPEED_OVER_STALL,
+            min_wind_success_frac: p.planner.min_wind_success_frac,
+            crab_max_rad: profile.touchdown.crab_max_deg.to_radians(),
         }
     }
 }
