@@ -8,9 +8,9 @@
 //! no edited copy of the aircraft file, opens no socket (the input port binds
 //! every interface), and fails loudly on a bad command instead of silently.
 //!
-//! The bridge's own low-level loops turn the autopilot's roll and pitch
-//! targets into aileron and elevator, and keep the turn coordinated with
-//! the rudder (sideslip to zero) — as an autopilot's attitude controller would.
+//! The bridge's own low-level loops ([`crate::loops`]) turn the autopilot's
+//! roll and pitch targets into aileron and elevator, and keep the turn
+//! coordinated with the rudder — as an autopilot's attitude controller would.
 //!
 //! Scenario → JSBSim: origin + initial north/east → `ic/lat-geod-deg`,
 //! `ic/long-gc-deg`; origin alt + initial height → `ic/h-sl-ft`; terrain
@@ -27,9 +27,10 @@ use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
 
 use masc::geo::{Geodetic, LocalFrame, LocalPosition};
 use masc::model::weather::WindSample;
-use masc::units::{wrap_pi, G_MPS2};
+use masc::units::wrap_pi;
 
-use crate::plant::{Demand, PitchDemand, Plant, Truth};
+use crate::loops::{AttitudeLoops, LoopState};
+use crate::plant::{Demand, Plant, Truth};
 
 #[derive(Debug, thiserror::Error)]
 pub enum JsbsimError {
@@ -58,24 +59,6 @@ pub struct JsbsimStart {
 
 /// JSBSim's integration step, s (about; set to divide the bridge's step).
 const JSBSIM_DT_S: f64 = 0.01;
-/// Gains of the bridge's attitude loops for the c172p (normalised surface
-/// per radian, per rad/s).
-/// Roll: bank error → roll-rate target (1/s), limited (rad/s) as ArduPlane's
-/// roll controller limits it; rate error → aileron (per rad/s).
-const ROLL_ANGLE_K: f64 = 2.0;
-const ROLL_RATE_MAX_RADPS: f64 = 0.35;
-const ROLL_RATE_K: f64 = 1.5;
-const PITCH_KP: f64 = 3.0;
-const PITCH_KI: f64 = 1.0;
-const PITCH_KD: f64 = 1.2;
-const YAW_K_BETA: f64 = 4.0;
-const YAW_K_R: f64 = 0.6;
-/// Height hold (AUTO, LOITER): pitch per metre of error and per m/s of climb.
-const HOLD_K_H: f64 = 0.004;
-const HOLD_K_VZ: f64 = 0.03;
-/// Airspeed by pitch when the engine cannot help, rad per m/s.
-const SPEED_K: f64 = 0.02;
-
 pub struct Jsbsim {
     child: Child,
     stdin: ChildStdin,
@@ -86,12 +69,8 @@ pub struct Jsbsim {
     per_step: u32,
     cruise_throttle: f64,
     mixture: f64,
-    pitch_trim_rad: f64,
+    loops: AttitudeLoops,
     engine_running: bool,
-    pitch_integral: f64,
-    hold_height_m: Option<f64>,
-    best_glide_mps: f64,
-    best_glide_pitch_rad: f64,
     truth: Truth,
     wow: bool,
     beta_rad: f64,
@@ -149,12 +128,8 @@ impl Jsbsim {
             per_step: 1,
             cruise_throttle: profile.engine.cruise_throttle_frac,
             mixture: 1.0,
-            pitch_trim_rad: 0.0,
+            loops: AttitudeLoops::new(profile),
             engine_running: true,
-            pitch_integral: 0.0,
-            hold_height_m: None,
-            best_glide_mps: profile.engine_out.best_glide_airspeed_mps,
-            best_glide_pitch_rad: profile.engine_out.best_glide_pitch_deg.to_radians(),
             truth: Truth {
                 t_s: 0.0,
                 north_m: start.north_m,
@@ -210,7 +185,8 @@ impl Jsbsim {
         }
         me.cruise_throttle = v[1];
         me.mixture = v[2];
-        me.pitch_trim_rad = v[4];
+        me.loops.cruise_throttle = v[1];
+        me.loops.pitch_trim_rad = v[4];
         // One zero-length read of the state.
         me.exchange(0, [0.0; 3], me.cruise_throttle, [0.0; 3])?;
         Ok(me)
@@ -295,55 +271,21 @@ impl Jsbsim {
     /// reports it), it never panics.
     fn try_step(&mut self, d: &Demand, wind: WindSample, dt_s: f64) -> Result<(), JsbsimError> {
         let t = self.truth;
-        let climb = -t.vel_ned_mps[2];
-        // Pitch target from the demand.
-        let pitch_sp = match d.pitch {
-            PitchDemand::Attitude { pitch_sp_rad } => {
-                self.hold_height_m = None;
-                pitch_sp_rad
-            }
-            PitchDemand::HoldHeight { airspeed_sp_mps } => {
-                let h0 = *self.hold_height_m.get_or_insert(t.height_m);
-                let base = if self.engine_running {
-                    self.pitch_trim_rad
-                } else {
-                    // No thrust: the nose comes up to hold height, speed bleeds
-                    // until the floor, then it trades height for speed.
-                    self.pitch_trim_rad + SPEED_K * (t.airspeed_mps - airspeed_sp_mps).min(0.0)
-                };
-                base + HOLD_K_H * (h0 - t.height_m) - HOLD_K_VZ * climb
-            }
-            PitchDemand::Glide => {
-                self.hold_height_m = None;
-                self.best_glide_pitch_rad + SPEED_K * (t.airspeed_mps - self.best_glide_mps)
-            }
-        }
-        .clamp((-25f64).to_radians(), 20f64.to_radians());
-        let [p, q, r] = self.rates_radps;
-        let rate_sp = (ROLL_ANGLE_K * (d.bank_sp_rad - t.roll_rad))
-            .clamp(-ROLL_RATE_MAX_RADPS, ROLL_RATE_MAX_RADPS);
-        let aileron = (ROLL_RATE_K * (rate_sp - p)).clamp(-1.0, 1.0);
-        let e = pitch_sp - t.pitch_rad;
-        if e.abs() < 0.3 {
-            self.pitch_integral = (self.pitch_integral + e * dt_s).clamp(-0.3, 0.3);
-        }
-        // Positive elevator command pitches the c172p nose down.
-        let elevator =
-            -(PITCH_KP * e + PITCH_KI * self.pitch_integral - PITCH_KD * q).clamp(-1.0, 1.0);
-        // Coordinated turn: the yaw rate of a level turn at this bank, and no sideslip.
-        let r_turn = G_MPS2 * t.roll_rad.tan() / t.true_airspeed_mps.max(5.0);
-        let rudder = (-YAW_K_BETA * self.beta_rad + YAW_K_R * (r_turn - r)).clamp(-1.0, 1.0);
-        let throttle = if self.engine_running {
-            match d.pitch {
-                PitchDemand::HoldHeight { .. } => self.cruise_throttle,
-                _ => d.throttle_frac.min(self.cruise_throttle),
-            }
-        } else {
-            d.throttle_frac
+        let st = LoopState {
+            roll_rad: t.roll_rad,
+            pitch_rad: t.pitch_rad,
+            rates_radps: self.rates_radps,
+            beta_rad: self.beta_rad,
+            height_m: t.height_m,
+            climb_mps: -t.vel_ned_mps[2],
+            airspeed_mps: t.airspeed_mps,
+            true_airspeed_mps: t.true_airspeed_mps,
+            engine_running: self.engine_running,
         };
+        let (surfaces, throttle) = self.loops.surfaces(d, &st, dt_s);
         self.exchange(
             self.per_step,
-            [aileron, elevator, rudder],
+            surfaces,
             throttle,
             [wind.ne_mps[0], wind.ne_mps[1], -wind.up_mps],
         )

@@ -7,8 +7,10 @@ pub mod campaign;
 pub mod face;
 pub mod inprocess;
 pub mod jsbsim;
+pub mod loops;
 pub mod plant;
 pub mod world;
+pub mod xplane;
 
 pub use face::{Face, FaceKind};
 pub use world::{Bridge, BridgeOptions};

@@ -1,7 +1,7 @@
 //! `mavlink-bridge`: plays an ArduPilot- or PX4-flavoured autopilot in front
-//! of a flight simulator (../shared/INTERFACES.md). The built-in backend is
-//! MASC's own point-mass glider; the JSBSim and X-Plane backends are not
-//! built yet and say so.
+//! of a flight simulator (../shared/INTERFACES.md): MASC's own point-mass
+//! glider (`builtin`), JSBSim's c172p (`jsbsim`), or X-Plane over UDP
+//! (`xplane`, real time, never tried against a real X-Plane).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -51,6 +51,7 @@ struct Args {
     /// in the scenario's local frame.
     #[arg(long)]
     track: Option<PathBuf>,
+    /// X-Plane's UDP address (default 127.0.0.1:49000).
     #[arg(long)]
     xplane: Option<String>,
     /// Which autopilot to play.
@@ -107,11 +108,8 @@ fn main() -> ExitCode {
 
 fn run(args: Args) -> Result<(), String> {
     let scenario = Scenario::load(&args.scenario).map_err(|e| e.to_string())?;
-    if args.sim == Sim::Xplane {
-        return Err(format!(
-            "the X-Plane backend is not built yet; scenario `{}` is valid, nothing was flown (use --sim builtin or jsbsim)",
-            scenario.name
-        ));
+    if args.sim == Sim::Xplane && args.speedup != 1.0 {
+        return Err("--sim xplane runs in real time: --speedup must be 1".into());
     }
     if !(args.speedup.is_finite() && args.speedup > 0.0 && args.speedup <= 1000.0) {
         return Err(format!(
@@ -140,7 +138,14 @@ fn run(args: Args) -> Result<(), String> {
             let python = mavlink_bridge::python(args.python.as_deref());
             Bridge::jsbsim(scenario, profile, &opts, &python).map_err(|e| e.to_string())?
         }
-        _ => Bridge::new(scenario, profile, &opts),
+        Sim::Xplane => {
+            let host = args.xplane.as_deref().unwrap_or("127.0.0.1:49000");
+            let addr: std::net::SocketAddr = host
+                .parse()
+                .map_err(|e| format!("--xplane {host}: not HOST:PORT ({e})"))?;
+            Bridge::xplane(scenario, profile, &opts, addr).map_err(|e| e.to_string())?
+        }
+        Sim::Builtin => Bridge::new(scenario, profile, &opts),
     };
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()

@@ -105,6 +105,21 @@ impl Bridge {
         Ok(Self::with_plant(scenario, profile, opts, Box::new(plant)))
     }
 
+    /// A run on X-Plane at `addr` (real time). X-Plane must already fly the
+    /// scenario's aircraft at its initial state (the bridge does not place it).
+    ///
+    /// # Errors
+    /// X-Plane does not answer.
+    pub fn xplane(
+        scenario: Scenario,
+        profile: AircraftProfile,
+        opts: &BridgeOptions,
+        addr: std::net::SocketAddr,
+    ) -> Result<Self, crate::xplane::XplaneError> {
+        let plant = crate::xplane::Xplane::connect(addr, scenario.frame(), &profile, 10.0)?;
+        Ok(Self::with_plant(scenario, profile, opts, Box::new(plant)))
+    }
+
     /// The scenario's initial state, engine running, in its local frame.
     fn start_state(scenario: &Scenario) -> GliderState {
         let i = scenario.initial;
