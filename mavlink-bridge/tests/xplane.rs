@@ -70,11 +70,11 @@ fn every_dataref_exists_with_the_assumed_type_and_access() {
     }
 }
 
+/// What the fake X-Plane saw: subscribed indices, and (dataref, value) writes.
+type Seen = (Vec<i32>, Vec<(String, f32)>);
+
 /// A fake X-Plane: answers subscriptions with a fixed state, records writes.
-fn fake_xplane(
-    sock: UdpSocket,
-    state: Vec<f32>,
-) -> std::thread::JoinHandle<(Vec<i32>, Vec<(String, f32)>)> {
+fn fake_xplane(sock: UdpSocket, state: Vec<f32>) -> std::thread::JoinHandle<Seen> {
     std::thread::spawn(move || {
         sock.set_read_timeout(Some(Duration::from_millis(20)))
             .unwrap();
