@@ -116,10 +116,17 @@ fn jsbsim_cruise_failure_guided_bank_ignored_targets_and_lapse() {
 }
 
 fn fly_jsbsim(scenario: &str) -> mavlink_bridge::inprocess::LoopRun {
+    fly_jsbsim_with(scenario, &[])
+}
+
+fn fly_jsbsim_with(
+    scenario: &str,
+    overrides: &[(String, String)],
+) -> mavlink_bridge::inprocess::LoopRun {
     use masc::daemon::Session;
     use masc::params::{DaemonParams, SiteSet};
     let sp = root().join(scenario);
-    let p = DaemonParams::load(&root().join("params/masc.toml"), &[]).unwrap();
+    let p = DaemonParams::load(&root().join("params/masc.toml"), overrides).unwrap();
     let profile = AircraftProfile::load(&p.aircraft_path()).unwrap();
     let sites = SiteSet::load(&sp).unwrap();
     let session = Session::with_aircraft(p, profile, Some(sites));
@@ -239,4 +246,45 @@ fn jsbsim_paper_scenarios_land_within_the_criteria() {
         }
     }
     assert!(failures.is_empty(), "{failures:#?}");
+}
+
+/// Feasibility truth: each site of the paper's Table 3 flown in turn (pinned)
+/// on JSBSim, against the planner's verdict at the failure.
+#[test]
+fn jsbsim_feasibility_truth_on_the_papers_four_sites() {
+    let scenario = "params/scenarios/paper-t3-sites.toml";
+    let mut matrix = [[0u32; 2]; 2]; // [predicted feasible?][landed?]
+    for site in ["site1", "site2", "site3", "site4"] {
+        let r = fly_jsbsim_with(scenario, &[("executive.pin_site".into(), site.into())]);
+        let sel = r
+            .events
+            .iter()
+            .find(|e| e.event == "site_selected")
+            .unwrap();
+        let predicted = sel.detail["sites"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|s| s["site"] == site)
+            .map(|s| s["feasible"] == true)
+            .unwrap();
+        assert_eq!(sel.detail["site"], site, "pinned");
+        let landed = r.report.outcome == masc::report::Outcome::Landed
+            && r.report.site.as_deref() == Some(site);
+        let td = r.report.touchdown;
+        println!(
+            "{site}: predicted feasible {predicted}, landed {landed} ({:?} {:?} along {:?})",
+            r.report.outcome,
+            r.report.site,
+            td.map(|t| t.along_m as i64)
+        );
+        matrix[usize::from(!predicted)][usize::from(!landed)] += 1;
+    }
+    println!(
+        "predicted feasible: landed {} / not {}; predicted infeasible: landed {} / not {}",
+        matrix[0][0], matrix[0][1], matrix[1][0], matrix[1][1]
+    );
+    // Given the planner's verdicts, then what JSBSim flies agrees: no site
+    // called feasible fails, none called infeasible lands.
+    assert_eq!(matrix[0][1] + matrix[1][0], 0, "{matrix:?}");
 }

@@ -491,6 +491,11 @@ impl Executive {
         evals: &[SiteEvaluation],
         chosen: Option<usize>,
     ) -> Option<(usize, &'static str)> {
+        if !self.cfg.pin_site.is_empty() {
+            if let Some(i) = evals.iter().position(|e| e.site == self.cfg.pin_site) {
+                return Some((i, "pinned by executive.pin_site"));
+            }
+        }
         if let Some(i) = chosen {
             return Some((i, "best feasible"));
         }
@@ -582,7 +587,8 @@ impl Executive {
         let Some(e_cur) = r.plan.evaluations.get(cur) else {
             return;
         };
-        let committed = phase >= Phase::Approach;
+        // A pinned site is flown to the end, whatever the re-plan says.
+        let committed = phase >= Phase::Approach || !self.cfg.pin_site.is_empty();
         let mut switched_to = None;
         let mut why = None;
         if !e_cur.feasible && !committed {

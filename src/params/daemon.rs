@@ -158,6 +158,9 @@ pub struct ExecutiveParams {
     pub stream_gap_max_s: f64,
     /// Site flown when none is feasible; "" = the one with the best margin.
     pub fallback_site: String,
+    /// Fly this site whatever the plan says, never switch ("" = plan).
+    /// For validation flights (the planner's verdict against the outcome).
+    pub pin_site: String,
     /// RC channel (1–18) of the pilot's override switch; 0 = none.
     pub rc_override_channel: u8,
     /// PWM at or above which that switch means "pilot has control", µs.
