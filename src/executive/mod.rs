@@ -190,18 +190,27 @@ pub struct Executive {
     /// custom_mode of the latest HEARTBEAT.
     mode: Option<u32>,
     mode_name: String,
+    /// The mode to give back on a clean hand-back.
     mode_before_takeover: Option<u32>,
-    /// Mode changes we asked for and still await in a HEARTBEAT.
+    /// Plan jobs: the last id issued, the one whose result is awaited (older
+    /// results are dropped), and the job not yet handed to the caller.
     next_job_id: u64,
     awaited_job: Option<u64>,
     pending_job: Option<PlanJob>,
+    /// Vehicle times of the last re-plan request, NAMED_VALUE_FLOATs and
+    /// heading command (their periods are in vehicle time).
     last_replan_t_s: f64,
     last_named_value_t_s: f64,
     last_heading_cmd_t_s: f64,
+    /// The last target and the heading it was sent with, for the gap guard.
     last_target: Option<(AttitudeTarget, f64)>,
+    /// Wall times of the last target sent and the last usable clock frame
+    /// (link health is wall time).
     last_target_wall: Option<Instant>,
     last_clock_wall: Option<Instant>,
+    /// Latest vehicle time seen.
     last_t_s: f64,
+    /// The last refusal's result, for the hand-back note.
     last_refusal: Option<String>,
     /// The plan made at the failure (plots, reports).
     first_plan: Option<PlanResult>,
