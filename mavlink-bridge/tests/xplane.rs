@@ -17,7 +17,8 @@ fn root() -> PathBuf {
 
 /// name → (type, writable)
 fn catalogue() -> HashMap<String, (String, bool)> {
-    let text = std::fs::read_to_string(root().join("../shared/xplane/DataRefs.txt")).unwrap();
+    // X-Plane 12.1's own list, copied from ../shared/xplane/ into the repository.
+    let text = std::fs::read_to_string(root().join("tests/data/xplane/DataRefs.txt")).unwrap();
     text.lines()
         .filter_map(|l| {
             let f: Vec<&str> = l.split('\t').collect();
