@@ -112,6 +112,11 @@ impl Session {
         }
     }
 
+    /// Signs every frame the session sends.
+    pub fn sign_with(&mut self, signing: std::sync::Arc<crate::link::signing::Signing>) {
+        self.encoder.sign_with(signing);
+    }
+
     /// Hands plans out through [`Session::take_plan_job`] instead of
     /// computing them inside `on_frame`.
     pub fn plan_in_background(&mut self) {

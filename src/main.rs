@@ -142,6 +142,8 @@ enum CliError {
     Plot(String),
     #[error(transparent)]
     Demo(#[from] masc::demo::DemoError),
+    #[error(transparent)]
+    Signing(#[from] masc::link::signing::SigningError),
 }
 
 fn parse_overrides(raw: &[String]) -> Result<Vec<(String, String)>, CliError> {
@@ -255,6 +257,23 @@ fn real_main(command: Command) -> Result<(), CliError> {
                 ),
                 None => None,
             };
+            // Refused at start when the key is missing, open to others or
+            // malformed; never logged.
+            let signing = match p.signing_key_path() {
+                Some(path) => {
+                    let s = masc::link::signing::Signing::load(
+                        &path,
+                        p.link.signing_link_id,
+                        p.link.signing_required,
+                    )?;
+                    tracing::info!(
+                        required = p.link.signing_required,
+                        "MAVLink 2 signing on: our frames are signed"
+                    );
+                    Some(std::sync::Arc::new(s))
+                }
+                None => None,
+            };
             let runtime = tokio::runtime::Builder::new_multi_thread()
                 .worker_threads(2)
                 .enable_all()
@@ -265,7 +284,7 @@ fn real_main(command: Command) -> Result<(), CliError> {
                     min: std::time::Duration::from_secs_f64(p.link.reconnect_backoff_min_s),
                     max: std::time::Duration::from_secs_f64(p.link.reconnect_backoff_max_s),
                 };
-                let link = Link::spawn(p.link.connect.clone(), backoff);
+                let link = Link::spawn_signed(p.link.connect.clone(), backoff, signing.clone());
                 let outputs = Outputs {
                     events_file: events,
                     snapshot_file: snapshot,
@@ -273,14 +292,13 @@ fn real_main(command: Command) -> Result<(), CliError> {
                     tlog,
                     status_tx: None,
                 };
-                daemon::run(
-                    Session::with_aircraft(p, aircraft, sites),
-                    link,
-                    shutdown_signal(),
-                    outputs,
-                )
-                .await
-                .map(drop)
+                let mut session = Session::with_aircraft(p, aircraft, sites);
+                if let Some(s) = signing {
+                    session.sign_with(s);
+                }
+                daemon::run(session, link, shutdown_signal(), outputs)
+                    .await
+                    .map(drop)
             })?;
             tracing::info!("masc stopped");
             Ok(())

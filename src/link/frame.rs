@@ -55,12 +55,23 @@ pub struct FrameStats {
     pub truncated: u64,
     /// MAVLink 2 frames with incompatibility flags we do not understand.
     pub bad_flags: u64,
+    /// Signed frames whose signature or timestamp did not verify (wrong
+    /// key, tampered, replayed), with signing configured.
+    pub bad_signature: u64,
+    /// Unsigned frames refused because signing is required.
+    pub unsigned_refused: u64,
 }
 
 impl FrameStats {
     /// Everything that was thrown away, in frames (skipped bytes not counted).
     pub fn rejected_frames(&self) -> u64 {
-        self.bad_crc + self.unknown_message + self.undecodable + self.truncated + self.bad_flags
+        self.bad_crc
+            + self.unknown_message
+            + self.undecodable
+            + self.truncated
+            + self.bad_flags
+            + self.bad_signature
+            + self.unsigned_refused
     }
 }
 
@@ -70,6 +81,8 @@ impl FrameStats {
 pub struct FrameDecoder {
     buf: Vec<u8>,
     stats: FrameStats,
+    /// With signing configured, frames are checked before they are decoded.
+    signing: Option<std::sync::Arc<super::signing::Signing>>,
 }
 
 // A short-lived return value that lives on the stack; boxing the frame
@@ -87,6 +100,15 @@ enum Scan {
 impl FrameDecoder {
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// A decoder that verifies signatures (and refuses unsigned frames when
+    /// `signing.require_signed`).
+    pub fn with_signing(signing: std::sync::Arc<super::signing::Signing>) -> Self {
+        Self {
+            signing: Some(signing),
+            ..Self::default()
+        }
     }
 
     pub fn stats(&self) -> FrameStats {
@@ -193,6 +215,22 @@ impl FrameDecoder {
             }
             return Scan::Resync;
         }
+        // The checksum holds, so the length is right: a frame that fails the
+        // signature check is skipped whole.
+        if let Some(sig) = &self.signing {
+            let passes = match version {
+                MavlinkVersion::V2 => sig.verify(&b[..frame_len]),
+                MavlinkVersion::V1 => !sig.require_signed,
+            };
+            if !passes {
+                if signed {
+                    self.stats.bad_signature += 1;
+                } else {
+                    self.stats.unsigned_refused += 1;
+                }
+                return Scan::Consumed(frame_len, None);
+            }
+        }
         match MavMessage::parse(version, msg_id, payload) {
             Ok(message) => Scan::Consumed(
                 frame_len,
@@ -225,6 +263,7 @@ impl FrameDecoder {
 pub struct FrameEncoder {
     source: ComponentAddr,
     sequence: u8,
+    signing: Option<std::sync::Arc<super::signing::Signing>>,
 }
 
 impl FrameEncoder {
@@ -232,7 +271,13 @@ impl FrameEncoder {
         Self {
             source,
             sequence: 0,
+            signing: None,
         }
+    }
+
+    /// Signs every frame from now on.
+    pub fn sign_with(&mut self, signing: std::sync::Arc<super::signing::Signing>) {
+        self.signing = Some(signing);
     }
 
     pub fn source(&self) -> ComponentAddr {
@@ -247,7 +292,10 @@ impl FrameEncoder {
             sequence: self.sequence,
         };
         self.sequence = self.sequence.wrapping_add(1);
-        encode_v2(header, message)
+        match &self.signing {
+            Some(s) => s.sign(header, message),
+            None => encode_v2(header, message),
+        }
     }
 }
 

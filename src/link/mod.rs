@@ -7,6 +7,7 @@ pub mod frame;
 pub mod ids;
 pub mod intervals;
 pub mod peer;
+pub mod signing;
 pub mod tlog;
 pub mod transport;
 

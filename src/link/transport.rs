@@ -59,10 +59,26 @@ pub struct Link {
 impl Link {
     /// Starts the transport task for `conn`.
     pub fn spawn(conn: ConnectionString, backoff: Backoff) -> Link {
+        Self::spawn_signed(conn, backoff, None)
+    }
+
+    /// [`Link::spawn`] verifying MAVLink 2 signatures on what arrives.
+    pub fn spawn_signed(
+        conn: ConnectionString,
+        backoff: Backoff,
+        signing: Option<Arc<super::signing::Signing>>,
+    ) -> Link {
         let (frames_tx, frames) = mpsc::channel(INBOUND_CAPACITY);
         let (outgoing, out_rx) = mpsc::channel(OUTBOUND_CAPACITY);
         let stats = Arc::new(Mutex::new(LinkStats::default()));
-        tokio::spawn(run(conn, backoff, frames_tx, out_rx, Arc::clone(&stats)));
+        tokio::spawn(run(
+            conn,
+            backoff,
+            frames_tx,
+            out_rx,
+            Arc::clone(&stats),
+            signing,
+        ));
         Link {
             frames,
             outgoing,
@@ -168,8 +184,12 @@ async fn run(
     frames_tx: mpsc::Sender<Frame>,
     mut out_rx: mpsc::Receiver<Vec<u8>>,
     stats: Arc<Mutex<LinkStats>>,
+    signing: Option<Arc<super::signing::Signing>>,
 ) {
-    let mut decoder = FrameDecoder::new();
+    let mut decoder = match signing {
+        Some(s) => FrameDecoder::with_signing(s),
+        None => FrameDecoder::new(),
+    };
     let mut delay = backoff.min;
     loop {
         match open(&conn).await {

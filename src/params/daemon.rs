@@ -40,6 +40,13 @@ pub struct LinkParams {
     pub reconnect_backoff_max_s: f64,
     pub command_ack_timeout_s: f64,
     pub command_retries: u32,
+    /// MAVLink 2 signing key file (32 bytes raw or 64 hex digits, mode 600),
+    /// relative to this file; "" = no signing.
+    pub signing_key_file: String,
+    /// With a key: refuse unsigned frames (and frames signed otherwise).
+    pub signing_required: bool,
+    /// Link id in our signatures.
+    pub signing_link_id: u8,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -249,6 +256,12 @@ impl DaemonParams {
             .join(format!("{name}.toml"))
     }
 
+    /// Path of the signing key file, if one is named.
+    pub fn signing_key_path(&self) -> Option<PathBuf> {
+        (!self.link.signing_key_file.is_empty())
+            .then(|| self.base_dir().join(&self.link.signing_key_file))
+    }
+
     /// Path of the sites file, if one is named.
     pub fn sites_path(&self) -> Option<PathBuf> {
         (!self.planner.sites_file.is_empty())
@@ -306,6 +319,13 @@ impl DaemonParams {
             10.0,
         );
         c.range_int("link.command_retries", l.command_retries.into(), "", 0, 20);
+        if l.signing_required && l.signing_key_file.is_empty() {
+            c.invalid(
+                "link.signing_required",
+                "true",
+                "needs link.signing_key_file",
+            );
+        }
 
         let t = &self.telemetry;
         // ArduPlane refuses intervals above its 50 Hz scheduler (measured: 50 Hz
