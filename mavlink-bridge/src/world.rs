@@ -318,10 +318,19 @@ impl Bridge {
         self.plant.step(&demand, wind, STEP_S);
         self.t_s = t + STEP_S;
         let truth = self.plant.truth();
-        if std::env::var_os("BRIDGE_TRACE").is_some()
-            && ((self.t_s / 10.0).floor() - (t / 10.0).floor()) >= 1.0
-        {
-            eprintln!("TRACE t {:.0} h {:.0} vz {:.2} V {:.1} Vt {:.1} roll {:.1} pitch {:.1} rpm {:.0} mode {}", self.t_s, truth.height_m, truth.vel_ned_mps[2], truth.airspeed_mps, truth.true_airspeed_mps, truth.roll_rad.to_degrees(), truth.pitch_rad.to_degrees(), truth.rpm, self.face.mode_name());
+        if ((self.t_s / 10.0).floor() - (t / 10.0).floor()) >= 1.0 {
+            // The truth every 10 s of simulated time (RUST_LOG=debug).
+            tracing::debug!(
+                t_s = self.t_s,
+                height_m = truth.height_m,
+                vel_down_mps = truth.vel_ned_mps[2],
+                airspeed_mps = truth.airspeed_mps,
+                roll_deg = truth.roll_rad.to_degrees(),
+                pitch_deg = truth.pitch_rad.to_degrees(),
+                rpm = truth.rpm,
+                mode = %self.face.mode_name(),
+                "truth"
+            );
         }
         if ((self.t_s / 1.0).floor() - (t / 1.0).floor()) >= 1.0 || self.track.is_empty() {
             self.track
