@@ -141,13 +141,7 @@ fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
             .as_array()
             .is_some_and(|a| a.iter().any(|s| s["feasible"] == true))
     });
-    let intended = run
-        .events
-        .iter()
-        .rev()
-        .find(|e| e.event == "site_switched")
-        .map(|e| e.detail["to"].as_str().unwrap_or("").to_string())
-        .or_else(|| sel.and_then(|e| e.detail["site"].as_str().map(str::to_string)));
+    let intended = run.intended_site();
     let failure_vehicle_s = BOOT_OFFSET_S + scenario.failure.at_s;
     let detection_s = run
         .events

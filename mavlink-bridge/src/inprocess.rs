@@ -33,6 +33,29 @@ pub struct LoopRun {
     pub session: Session,
 }
 
+impl LoopRun {
+    /// The site the daemon meant to land on: the last switch's target, else
+    /// the site chosen at the failure.
+    pub fn intended_site(&self) -> Option<String> {
+        let last_switch = self
+            .events
+            .iter()
+            .rev()
+            .find(|e| e.event == "site_switched");
+        let from = match last_switch {
+            Some(e) => &e.detail["to"],
+            None => {
+                &self
+                    .events
+                    .iter()
+                    .find(|e| e.event == "site_selected")?
+                    .detail["site"]
+            }
+        };
+        from.as_str().map(str::to_string)
+    }
+}
+
 /// Hooks a test uses to perturb the link.
 pub trait LinkFault {
     /// Whether frames from the autopilot at bridge time `t_s` reach the daemon.

@@ -67,7 +67,6 @@ pub struct Jsbsim {
     origin_alt_m: f64,
     /// JSBSim iterations per bridge step.
     per_step: u32,
-    cruise_throttle: f64,
     mixture: f64,
     loops: AttitudeLoops,
     engine_running: bool,
@@ -126,7 +125,6 @@ impl Jsbsim {
             frame: start.frame,
             origin_alt_m,
             per_step: 1,
-            cruise_throttle: profile.engine.cruise_throttle_frac,
             mixture: 1.0,
             loops: AttitudeLoops::new(profile),
             engine_running: true,
@@ -183,12 +181,11 @@ impl Jsbsim {
                 v[0]
             )));
         }
-        me.cruise_throttle = v[1];
         me.mixture = v[2];
         me.loops.cruise_throttle = v[1];
         me.loops.pitch_trim_rad = v[4];
         // One zero-length read of the state.
-        me.exchange(0, [0.0; 3], me.cruise_throttle, [0.0; 3])?;
+        me.exchange(0, [0.0; 3], me.loops.cruise_throttle, [0.0; 3])?;
         Ok(me)
     }
 

@@ -559,12 +559,7 @@ fn the_paper_scenarios_land_through_the_arduplane_face_within_the_criteria() {
         let sc = Scenario::load(&f).unwrap();
         let r = run(&rel, "params/masc.toml", FaceKind::ArduPlane, &[]);
         let sel = event(&r, "site_selected").unwrap();
-        let intended = r
-            .events
-            .iter()
-            .rev()
-            .find(|e| e.event == "site_switched")
-            .map_or(sel.detail["site"].clone(), |e| e.detail["to"].clone());
+        let intended = r.intended_site();
         // Failure to touchdown: predicted at the failure against flown.
         let failure_vehicle_t = sel.t_s.unwrap();
         let predicted_s = sel.detail["predicted_landing_time_s"].as_f64().unwrap();
@@ -596,7 +591,7 @@ fn the_paper_scenarios_land_through_the_arduplane_face_within_the_criteria() {
             sc.name,
             r.report
         );
-        assert_eq!(r.report.site.as_deref(), intended.as_str(), "{}", sc.name);
+        assert_eq!(r.report.site, intended, "{}", sc.name);
         let site = site.unwrap();
         assert!(
             td.along_m >= 0.0 && td.along_m <= site.length_m / 2.0,

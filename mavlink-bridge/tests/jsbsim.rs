@@ -196,12 +196,7 @@ fn jsbsim_paper_scenarios_land_within_the_criteria() {
             .iter()
             .find(|e| e.event == "site_selected")
             .unwrap();
-        let intended = r
-            .events
-            .iter()
-            .rev()
-            .find(|e| e.event == "site_switched")
-            .map_or(sel.detail["site"].clone(), |e| e.detail["to"].clone());
+        let intended = r.intended_site();
         let predicted_s = sel.detail["predicted_landing_time_s"].as_f64().unwrap();
         let Some(td) = r.report.touchdown else {
             failures.push(format!("{}: no touchdown", sc.name));
@@ -228,7 +223,7 @@ fn jsbsim_paper_scenarios_land_within_the_criteria() {
             .into_iter()
             .find(|s| Some(&s.name) == r.report.site.as_ref());
         let ok = r.report.outcome == masc::report::Outcome::Landed
-            && r.report.site.as_deref() == intended.as_str()
+            && r.report.site == intended
             && site.as_ref().is_some_and(|s| {
                 td.along_m >= 0.0
                     && td.along_m <= s.length_m / 2.0

@@ -166,13 +166,6 @@ fn arduplane_face_over_udp_takes_over_and_lands() {
     assert!(ours.iter().any(|x| x.1 == 30 && x.2 == 1 && x.3 == 1));
 }
 
-/// Python with pymavlink (made by scripts/test.sh) or MASC_PYTHON.
-fn python() -> PathBuf {
-    std::env::var_os("MASC_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root().join(".venv/bin/python"))
-}
-
 /// (timestamp µs, message id, source system, source component) of every
 /// frame, as pymavlink's own tlog reader sees the files of `dir`.
 fn pymavlink_reads(dir: &Path) -> Vec<(u64, u32, u8, u8)> {
@@ -193,7 +186,8 @@ for f in sorted(glob.glob(sys.argv[1] + "/*.tlog")):
         out.append([round(msg._timestamp * 1e6), msg.get_msgId(), msg.get_srcSystem(), msg.get_srcComponent()])
 print(json.dumps(out))
 "#;
-    let out = Command::new(python())
+    // The same interpreter the JSBSim helper uses (.venv has pymavlink too).
+    let out = Command::new(mavlink_bridge::python(None))
         .args(["-c", script])
         .arg(dir)
         .output()

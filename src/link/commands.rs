@@ -67,22 +67,12 @@ pub fn set_guided_mode(
     to: ComponentAddr,
     confirmation: u8,
 ) -> Option<MavMessage> {
-    let (main, sub) = match flavour {
-        Flavour::ArduPilot => (ARDUPLANE_GUIDED as f32, 0.0),
-        Flavour::Px4 => (f32::from(PX4_MAIN_OFFBOARD), 0.0),
+    let guided = match flavour {
+        Flavour::ArduPilot => ARDUPLANE_GUIDED,
+        Flavour::Px4 => crate::telemetry::mode::px4::custom_mode(PX4_MAIN_OFFBOARD, 0),
         Flavour::Other(_) => return None,
     };
-    Some(MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-        target_system: to.system.0,
-        target_component: to.component.0,
-        command: MavCmd::MAV_CMD_DO_SET_MODE,
-        confirmation,
-        // MAV_MODE_FLAG_CUSTOM_MODE_ENABLED.
-        param1: 1.0,
-        param2: main,
-        param3: sub,
-        ..Default::default()
-    }))
+    set_mode(flavour, to, guided, confirmation)
 }
 
 /// MAV_CMD_DO_SET_MODE back to a mode read from HEARTBEAT.custom_mode (the
@@ -108,6 +98,7 @@ pub fn set_mode(
         target_component: to.component.0,
         command: MavCmd::MAV_CMD_DO_SET_MODE,
         confirmation,
+        // MAV_MODE_FLAG_CUSTOM_MODE_ENABLED.
         param1: 1.0,
         param2: p2,
         param3: p3,
