@@ -56,6 +56,9 @@ pub struct FaceConfig {
     /// Test hook: ACK the guided mode ACCEPTED but never switch (a mode is
     /// only real once HEARTBEAT shows it).
     pub ack_without_switch: bool,
+    /// Test hook: the pilot's RC channel 5 switch goes high (2000 µs) at
+    /// this simulated time.
+    pub rc5_high_at_s: Option<f64>,
 }
 
 /// ArduPlane's forced attitude lapses after this long without a target, s.
@@ -775,7 +778,11 @@ impl Face {
                 chan2_raw: 1500,
                 chan3_raw: 1000,
                 chan4_raw: 1500,
-                chan5_raw: 1000,
+                chan5_raw: if self.cfg.rc5_high_at_s.is_some_and(|at| t_s >= at) {
+                    2000
+                } else {
+                    1000
+                },
                 chan6_raw: 1000,
                 chan7_raw: 1000,
                 chan8_raw: 1000,

@@ -30,6 +30,7 @@ pub struct BridgeOptions {
     /// Test hooks of the face (see [`FaceConfig`]).
     pub refuse_guided: u32,
     pub ack_without_switch: bool,
+    pub rc5_high_at_s: Option<f64>,
 }
 
 impl Default for BridgeOptions {
@@ -41,6 +42,7 @@ impl Default for BridgeOptions {
             stall_prevention: true,
             refuse_guided: 0,
             ack_without_switch: false,
+            rc5_high_at_s: None,
         }
     }
 }
@@ -164,6 +166,7 @@ impl Bridge {
             boot_offset_s: 120.0,
             refuse_guided: opts.refuse_guided,
             ack_without_switch: opts.ack_without_switch,
+            rc5_high_at_s: opts.rc5_high_at_s,
         };
         let mut face = Face::new(opts.face, cfg, heading);
         // Home on the ground below the origin.

@@ -617,3 +617,27 @@ fn the_paper_scenarios_land_through_the_arduplane_face_within_the_criteria() {
         );
     }
 }
+
+#[test]
+fn the_pilots_rc_override_switch_hands_back() {
+    // Given an override switch on RC 5 and the pilot raising it at 40 s,
+    let opts = BridgeOptions {
+        rc5_high_at_s: Some(40.0),
+        ..BridgeOptions::default()
+    };
+    let r = run_with(
+        "params/scenarios/arduplane-sitl-loiter-190m.toml",
+        SITL,
+        opts,
+        &[("executive.rc_override_channel", "5")],
+        None,
+    );
+    // then the daemon hands back (RC_CHANNELS arrive at 2 Hz) and sends
+    // nothing more.
+    let hb = event(&r, "handed_back").expect("handed back");
+    assert_eq!(hb.detail["reason"]["kind"], "rc_override");
+    assert_eq!(hb.detail["reason"]["pwm_us"], 2000);
+    let last = targets(&r).last().unwrap().0;
+    assert!((40.0..41.1).contains(&last), "last target {last}");
+    assert!(mode_commands(&r).iter().all(|(t, _)| *t < 40.0));
+}
