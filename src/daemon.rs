@@ -67,7 +67,8 @@ pub struct Session {
     audit: Option<Audit>,
     /// Planning, takeover, streaming, hand-back; built with the audit.
     executive: Option<Executive>,
-    /// Kept until discovery builds the audit and the executive.
+    /// What the audit and the executive are built from, at discovery and
+    /// again for each new flight.
     aircraft: Option<(AircraftProfile, Option<SiteSet>)>,
     /// Plans run inside `on_frame` (tests, replay) or are handed out by
     /// [`Session::take_plan_job`] to run off the loop ([`run`]).
@@ -75,6 +76,31 @@ pub struct Session {
     /// Frames waiting to be sent (the executive's output between calls).
     outbox: Vec<Vec<u8>>,
     events: Vec<Event>,
+    statustext_log: LogBudget,
+}
+
+/// At most `STATUSTEXT_LOG_PER_S` log lines a second; the rest counted.
+#[derive(Debug, Default)]
+struct LogBudget {
+    window_start: Option<Instant>,
+    in_window: u32,
+    suppressed: u64,
+}
+
+const STATUSTEXT_LOG_PER_S: u32 = 10;
+
+impl LogBudget {
+    fn allow(&mut self, now: Instant) -> bool {
+        let fresh = self
+            .window_start
+            .is_none_or(|t| now.saturating_duration_since(t) >= Duration::from_secs(1));
+        if fresh {
+            self.window_start = Some(now);
+            self.in_window = 0;
+        }
+        self.in_window += 1;
+        self.in_window <= STATUSTEXT_LOG_PER_S
+    }
 }
 
 impl Session {
@@ -108,6 +134,7 @@ impl Session {
             plan_inline: true,
             outbox: Vec::new(),
             events: Vec::new(),
+            statustext_log: LogBudget::default(),
             params,
         }
     }
@@ -343,19 +370,12 @@ impl Session {
                     now,
                 ));
                 self.telemetry = Some(TelemetryDecoder::new(ap.flavour, &self.params.telemetry));
-                if let Some((profile, sites)) = self.aircraft.take() {
+                if let Some((profile, _)) = &self.aircraft {
                     if ap.flavour == crate::link::Flavour::ArduPilot {
-                        explain_bank_clamp(&self.params, &profile);
+                        explain_bank_clamp(&self.params, profile);
                     }
-                    self.audit = Some(Audit::new(self.params.clone(), &profile));
-                    self.executive = Some(Executive::new(
-                        self.params.clone(),
-                        profile,
-                        sites,
-                        ap.flavour,
-                        ap.addr,
-                    ));
                 }
+                self.start_flight(ap);
                 self.emit(
                     "connected",
                     json!({
@@ -379,6 +399,16 @@ impl Session {
                     ex.on_link_lost();
                 }
             }
+            PeerEvent::AddressChanged { from, to } => {
+                tracing::warn!(%from, %to, "autopilot heartbeat back from a new address; following it");
+                self.emit(
+                    "autopilot_address_changed",
+                    json!({ "from": from.to_string(), "to": to.to_string() }),
+                );
+                if let Some(im) = self.intervals.as_mut() {
+                    im.restart(now);
+                }
+            }
             PeerEvent::HeartbeatRegained { silent_for } => {
                 tracing::info!(
                     silent_for_s = silent_for.as_secs_f64(),
@@ -394,6 +424,21 @@ impl Session {
                     json!({ "silent_for_s": silent_for.as_secs_f64() }),
                 );
             }
+        }
+    }
+
+    /// A fresh engine monitor and executive for `ap` (at discovery, and
+    /// after the autopilot reboots: a new flight).
+    fn start_flight(&mut self, ap: crate::link::Autopilot) {
+        if let Some((profile, sites)) = &self.aircraft {
+            self.audit = Some(Audit::new(self.params.clone(), profile));
+            self.executive = Some(Executive::new(
+                self.params.clone(),
+                profile.clone(),
+                sites.clone(),
+                ap.flavour,
+                ap.addr,
+            ));
         }
     }
 
@@ -473,9 +518,41 @@ impl Session {
                     "vehicle_rebooted",
                     json!({ "from_t_s": from_t_s, "to_t_s": to_t_s }),
                 );
+                // Whatever was being flown is over: the autopilot starts in
+                // its own mode with none of our targets. Stop (no mode to
+                // restore on a fresh autopilot) and watch for a new failure.
+                if let Some(ex) = self.executive.as_mut() {
+                    if ex.in_control() || ex.stage() != crate::executive::Stage::Monitoring {
+                        ex.hand_back(crate::executive::HandBack::AutopilotRebooted, false);
+                    }
+                }
+                self.collect_executive(now);
+                if let Some(ap) = self.peer.autopilot() {
+                    self.start_flight(ap);
+                }
             }
             TelemetryEvent::StatusText { severity, text } => {
-                tracing::info!(severity, text = %text, "autopilot says");
+                // An autopilot (or a flood) can send hundreds a second: the
+                // log gets a bounded share, the rest is counted.
+                if self.statustext_log.allow(now) {
+                    tracing::info!(severity, text = %text, "autopilot says");
+                } else {
+                    self.statustext_log.suppressed += 1;
+                }
+            }
+            TelemetryEvent::PositionJump { jump_m, believed } => {
+                if believed {
+                    tracing::warn!(jump_m, "position jump persisted; now believed");
+                } else {
+                    tracing::warn!(
+                        jump_m,
+                        "position jump refused (GPS glitch?); position goes stale"
+                    );
+                }
+                self.emit(
+                    "position_jump",
+                    json!({ "jump_m": jump_m, "believed": believed }),
+                );
             }
         }
     }
@@ -488,6 +565,7 @@ impl Session {
             "peer": self.peer.stats(),
             "link": link,
             "telemetry": self.telemetry.as_ref().map(TelemetryDecoder::stats),
+            "statustext_not_logged": self.statustext_log.suppressed,
             "streams": self.intervals.as_ref().map(IntervalManager::health),
             "state": self.state().map(VehicleState::to_json),
             "engine": self.audit.as_ref().map(Audit::health),
@@ -631,6 +709,7 @@ pub async fn run(
     // pool while the loop keeps streaming; results come back here.
     session.plan_in_background();
     let (plans_tx, mut plans_rx) = mpsc::unbounded_channel::<PlanResult>();
+    let mut pinned = None;
     tokio::pin!(shutdown);
     loop {
         let out = tokio::select! {
@@ -666,6 +745,10 @@ pub async fn run(
                 Vec::new()
             }
         };
+        if session.peer().autopilot_from() != pinned {
+            pinned = session.peer().autopilot_from();
+            link.pin_peer(pinned);
+        }
         for bytes in out {
             log_frame(&mut outputs.tlog, &bytes);
             link.send(bytes);

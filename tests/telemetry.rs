@@ -364,3 +364,106 @@ fn an_all_zero_esc_telemetry_is_no_esc_and_never_displaces_the_rpm_sensor() {
     d.apply(&esc);
     assert_eq!(d.state().engine_rpm.unwrap().value.source, RpmSource::Rpm);
 }
+
+/// A position moving north at `vn_mps` from home, `t_ms` after boot, with
+/// `offset_north_m` added (the glitch).
+fn moving_north(t_ms: u32, vn_mps: f64, offset_north_m: f64) -> MavMessage {
+    // 1e-7 degree of latitude is about 0.0111 m.
+    let north_m = vn_mps * f64::from(t_ms) * 1e-3 + offset_north_m;
+    MavMessage::GLOBAL_POSITION_INT(m::GLOBAL_POSITION_INT_DATA {
+        time_boot_ms: t_ms,
+        lat: -353_632_610 + (north_m / 0.011_132) as i32,
+        lon: 1_491_652_300,
+        alt: 774_000,
+        relative_alt: 190_000,
+        vx: (vn_mps * 100.0) as i16,
+        vy: 0,
+        vz: 0,
+        hdg: 0,
+    })
+}
+
+#[test]
+fn a_gps_glitch_is_refused_and_a_jump_that_persists_is_believed_after_the_stale_limit() {
+    // Given an aircraft flying north at 30 m/s, positions at 10 Hz,
+    let mut d = ardupilot();
+    d.apply(&home());
+    for k in 0..20 {
+        d.apply(&moving_north(10_000 + k * 100, 30.0, 0.0));
+    }
+    let before = d.state().position.unwrap();
+    assert_eq!(d.stats().rejected_jump, 0, "smooth flight is never a jump");
+    d.drain_events();
+
+    // when one position lands 200 m ahead of the prediction,
+    d.apply(&moving_north(12_000, 30.0, 200.0));
+    // then it is refused, the old position kept (and so left to go stale),
+    assert_eq!(d.stats().rejected_jump, 1);
+    assert_eq!(d.state().position.unwrap(), before);
+    let events = d.drain_events();
+    assert!(
+        matches!(events.as_slice(), [masc::telemetry::TelemetryEvent::PositionJump { believed: false, jump_m }] if (*jump_m - 200.0).abs() < 5.0),
+        "{events:?}"
+    );
+    // and a good position after it is taken at once.
+    d.apply(&moving_north(12_100, 30.0, 0.0));
+    assert_eq!(d.stats().rejected_jump, 1);
+    assert!(d.state().position.unwrap().t_s > before.t_s);
+
+    // When the jump persists (a GPS reset to a new solution),
+    let stale_after_s = common::params().telemetry.stale_after_s;
+    let mut t_ms = 12_200;
+    while f64::from(t_ms - 12_100) * 1e-3 <= stale_after_s {
+        d.apply(&moving_north(t_ms, 30.0, 500.0));
+        t_ms += 100;
+    }
+    let refused = d.stats().rejected_jump;
+    assert!(refused >= 5, "{refused}");
+    d.apply(&moving_north(t_ms, 30.0, 500.0));
+    // then once the last believed position is stale, the new one is believed.
+    assert_eq!(d.stats().rejected_jump, refused);
+    let p = d.state().position.unwrap();
+    assert_eq!(p.t_s, f64::from(t_ms) * 1e-3);
+    let events = d.drain_events();
+    assert!(
+        events.iter().any(|e| matches!(
+            e,
+            masc::telemetry::TelemetryEvent::PositionJump { believed: true, .. }
+        )),
+        "{events:?}"
+    );
+}
+
+#[test]
+fn statustext_is_cut_at_nul_and_cannot_forge_log_lines() {
+    let mut d = ardupilot();
+    let mut text = [b'A'; 50];
+    text[..11].copy_from_slice(b"ok\nFAKE\x1b[2J");
+    d.apply(&MavMessage::STATUSTEXT(m::STATUSTEXT_DATA {
+        severity: m::MavSeverity::MAV_SEVERITY_INFO,
+        text: text.into(),
+        id: 0,
+        chunk_seq: 0,
+    }));
+    let mut bad_utf8 = [0u8; 50];
+    bad_utf8[..4].copy_from_slice(&[b'h', 0xFF, b'i', 0]);
+    bad_utf8[5] = b'X'; // after the NUL: not part of the text
+    d.apply(&MavMessage::STATUSTEXT(m::STATUSTEXT_DATA {
+        severity: m::MavSeverity::MAV_SEVERITY_INFO,
+        text: bad_utf8.into(),
+        id: 0,
+        chunk_seq: 0,
+    }));
+    let texts: Vec<String> = d
+        .drain_events()
+        .into_iter()
+        .filter_map(|e| match e {
+            masc::telemetry::TelemetryEvent::StatusText { text, .. } => Some(text),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(texts.len(), 2);
+    assert!(texts[0].starts_with("ok?FAKE?[2J"), "{:?}", texts[0]);
+    assert_eq!(texts[0].chars().count(), 50);
+    assert_eq!(texts[1], "h\u{FFFD}i");
+}

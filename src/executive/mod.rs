@@ -82,6 +82,9 @@ pub enum HandBack {
     NoLandingSite,
     /// This autopilot's guided mode is not known.
     UnsupportedAutopilot,
+    /// The autopilot's clock went back: it restarted, and flies in its own
+    /// boot mode with none of our targets.
+    AutopilotRebooted,
     Shutdown,
 }
 
@@ -94,6 +97,7 @@ impl HandBack {
             HandBack::TakeoverRefused { .. } => "takeover refused".into(),
             HandBack::NoLandingSite => "no landing site".into(),
             HandBack::UnsupportedAutopilot => "unsupported autopilot".into(),
+            HandBack::AutopilotRebooted => "autopilot rebooted".into(),
             HandBack::Shutdown => "shutdown".into(),
         }
     }

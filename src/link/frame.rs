@@ -35,6 +35,9 @@ pub struct Frame {
     pub message: MavMessage,
     /// The frame's bytes as received (for the flight log).
     pub raw: Vec<u8>,
+    /// The network address it came from (UDP links; `None` on a byte
+    /// stream, where only one peer can be at the other end).
+    pub from: Option<std::net::SocketAddr>,
 }
 
 /// What the decoder saw, by kind. Monotonic counters.
@@ -244,6 +247,7 @@ impl FrameDecoder {
                     },
                     signed,
                     message,
+                    from: None,
                 }),
             ),
             Err(mavlink::error::ParserError::UnknownMessage { .. }) => {

@@ -1,6 +1,7 @@
 //! Which autopilot we talk to: discovery from its HEARTBEAT, filtering of
 //! everything else, and heartbeat-loss detection. Pure: time is passed in.
 
+use std::net::SocketAddr;
 use std::time::Duration;
 
 use mavlink::dialects::ardupilotmega::{MavAutopilot, MavType, HEARTBEAT_DATA};
@@ -45,8 +46,18 @@ pub struct Autopilot {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum PeerEvent {
     Discovered(Autopilot),
-    HeartbeatLost { silent_for: Duration },
-    HeartbeatRegained { silent_for: Duration },
+    HeartbeatLost {
+        silent_for: Duration,
+    },
+    HeartbeatRegained {
+        silent_for: Duration,
+    },
+    /// The autopilot's heartbeat came back from another network address
+    /// after it had gone silent (it rebooted, or a router restarted).
+    AddressChanged {
+        from: SocketAddr,
+        to: SocketAddr,
+    },
 }
 
 /// Counters of frames the tracker turned away.
@@ -56,6 +67,11 @@ pub struct PeerStats {
     pub foreign_frames: u64,
     /// Frames before any autopilot was discovered.
     pub undiscovered_frames: u64,
+    /// Frames carrying the autopilot's system and component ids from a
+    /// network address other than the one it speaks from.
+    pub spoofed_frames: u64,
+    /// Times the autopilot was followed to a new address after a loss.
+    pub address_changes: u64,
     pub heartbeats: u64,
     pub losses: u64,
 }
@@ -73,6 +89,9 @@ pub struct PeerTracker {
     wanted_system: Option<SystemId>,
     heartbeat_timeout: Duration,
     autopilot: Option<Autopilot>,
+    /// Where the autopilot's frames come from (UDP); frames with its ids
+    /// from anywhere else are refused.
+    autopilot_from: Option<SocketAddr>,
     last_heartbeat: Option<Instant>,
     lost: bool,
     stats: PeerStats,
@@ -108,6 +127,7 @@ impl PeerTracker {
             wanted_system: (wanted_system != 0).then_some(SystemId(wanted_system)),
             heartbeat_timeout,
             autopilot: None,
+            autopilot_from: None,
             last_heartbeat: None,
             lost: false,
             stats: PeerStats::default(),
@@ -120,6 +140,11 @@ impl PeerTracker {
 
     pub fn stats(&self) -> PeerStats {
         self.stats
+    }
+
+    /// The network address the autopilot speaks from (UDP links).
+    pub fn autopilot_from(&self) -> Option<SocketAddr> {
+        self.autopilot_from
     }
 
     /// The heartbeat is current (discovered and not lost).
@@ -140,6 +165,7 @@ impl PeerTracker {
             if let MavMessage::HEARTBEAT(hb) = &frame.message {
                 if let Some(ap) = self.discover(frame, hb) {
                     self.autopilot = Some(ap);
+                    self.autopilot_from = frame.from;
                     self.last_heartbeat = Some(now);
                     self.stats.heartbeats += 1;
                     return (Verdict::FromAutopilot, Some(PeerEvent::Discovered(ap)));
@@ -153,13 +179,33 @@ impl PeerTracker {
             return (Verdict::Ignored, None);
         }
         let mut event = None;
+        if let (Some(bound), Some(from)) = (self.autopilot_from, frame.from) {
+            if from != bound {
+                // Anyone on the network can write the autopilot's ids into a
+                // frame; only its own address is believed. The one exception
+                // is a heartbeat after the autopilot went silent: it may have
+                // rebooted onto a new port, and a silent autopilot is not
+                // being listened to anyway.
+                let is_heartbeat = matches!(frame.message, MavMessage::HEARTBEAT(_));
+                if !(self.lost && is_heartbeat) {
+                    self.stats.spoofed_frames += 1;
+                    return (Verdict::Ignored, None);
+                }
+                self.autopilot_from = Some(from);
+                self.stats.address_changes += 1;
+                event = Some(PeerEvent::AddressChanged {
+                    from: bound,
+                    to: from,
+                });
+            }
+        }
         if let MavMessage::HEARTBEAT(_) = frame.message {
             self.stats.heartbeats += 1;
             if self.lost {
                 self.lost = false;
-                event = Some(PeerEvent::HeartbeatRegained {
+                event = event.or(Some(PeerEvent::HeartbeatRegained {
                     silent_for: self.silence(now).unwrap_or_default(),
-                });
+                }));
             }
             self.last_heartbeat = Some(now);
         }
@@ -209,6 +255,7 @@ mod tests {
             },
             signed: false,
             raw: Vec::new(),
+            from: None,
             message: MavMessage::HEARTBEAT(HEARTBEAT_DATA {
                 custom_mode: 0,
                 mavtype,
@@ -314,5 +361,41 @@ mod tests {
         let (_, ev) = p.accept(&hb, t0 + timeout * 3);
         assert!(matches!(ev, Some(PeerEvent::HeartbeatRegained { .. })));
         assert!(p.is_alive());
+    }
+
+    #[test]
+    fn the_autopilots_ids_from_another_address_are_refused_until_it_falls_silent() {
+        let t0 = Instant::now();
+        let timeout = Duration::from_secs(3);
+        let mut p = PeerTracker::new(0, timeout);
+        let at = |port: u16| Some(SocketAddr::from(([127, 0, 0, 1], port)));
+        let mut hb = heartbeat(
+            1,
+            1,
+            MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+            MavType::MAV_TYPE_FIXED_WING,
+        );
+        hb.from = at(14550);
+        p.accept(&hb, t0);
+        assert_eq!(p.autopilot_from(), at(14550));
+
+        // Given a frame with the autopilot's ids from another port,
+        let mut forged = hb.clone();
+        forged.from = at(40000);
+        // then it is refused and counted, heartbeat or not.
+        assert_eq!(p.accept(&forged, t0).0, Verdict::Ignored);
+        assert_eq!(p.stats().spoofed_frames, 1);
+        assert_eq!(p.accept(&hb, t0).0, Verdict::FromAutopilot);
+
+        // When the autopilot falls silent and comes back from a new port
+        // (a reboot), its heartbeat is followed there.
+        assert!(p.poll(t0 + timeout * 2).is_some());
+        let (v, ev) = p.accept(&forged, t0 + timeout * 2);
+        assert_eq!(v, Verdict::FromAutopilot);
+        assert!(matches!(ev, Some(PeerEvent::AddressChanged { .. })));
+        assert_eq!(p.autopilot_from(), at(40000));
+        // And the old address is now the stranger.
+        assert_eq!(p.accept(&hb, t0 + timeout * 2).0, Verdict::Ignored);
+        assert_eq!(p.stats().address_changes, 1);
     }
 }

@@ -54,6 +54,10 @@ pub struct Link {
     pub frames: mpsc::Receiver<Frame>,
     pub outgoing: mpsc::Sender<Vec<u8>>,
     pub stats: Arc<Mutex<LinkStats>>,
+    /// The autopilot's address once known (udpin): always sent to, whatever
+    /// else is heard on the port, so a flood of other senders cannot push it
+    /// out of the list of peers.
+    pinned_peer: Arc<Mutex<Option<SocketAddr>>>,
 }
 
 impl Link {
@@ -71,18 +75,23 @@ impl Link {
         let (frames_tx, frames) = mpsc::channel(INBOUND_CAPACITY);
         let (outgoing, out_rx) = mpsc::channel(OUTBOUND_CAPACITY);
         let stats = Arc::new(Mutex::new(LinkStats::default()));
+        let pinned_peer = Arc::new(Mutex::new(None));
         tokio::spawn(run(
             conn,
             backoff,
-            frames_tx,
-            out_rx,
-            Arc::clone(&stats),
+            Pipes {
+                frames_tx,
+                out_rx,
+                stats: Arc::clone(&stats),
+                pinned_peer: Arc::clone(&pinned_peer),
+            },
             signing,
         ));
         Link {
             frames,
             outgoing,
             stats,
+            pinned_peer,
         }
     }
 
@@ -92,6 +101,14 @@ impl Link {
             frames,
             outgoing,
             stats: Arc::new(Mutex::new(LinkStats::default())),
+            pinned_peer: Arc::new(Mutex::new(None)),
+        }
+    }
+
+    /// Tells a udpin link where the autopilot is (see `pinned_peer`).
+    pub fn pin_peer(&self, addr: Option<SocketAddr>) {
+        if let Ok(mut p) = self.pinned_peer.lock() {
+            *p = addr;
         }
     }
 
@@ -178,14 +195,21 @@ async fn open(conn: &ConnectionString) -> std::io::Result<Io> {
     }
 }
 
+/// The link task's ends of the channels it shares with the daemon.
+struct Pipes {
+    frames_tx: mpsc::Sender<Frame>,
+    out_rx: mpsc::Receiver<Vec<u8>>,
+    stats: Arc<Mutex<LinkStats>>,
+    pinned_peer: Arc<Mutex<Option<SocketAddr>>>,
+}
+
 async fn run(
     conn: ConnectionString,
     backoff: Backoff,
-    frames_tx: mpsc::Sender<Frame>,
-    mut out_rx: mpsc::Receiver<Vec<u8>>,
-    stats: Arc<Mutex<LinkStats>>,
+    mut pipes: Pipes,
     signing: Option<Arc<super::signing::Signing>>,
 ) {
+    let stats = Arc::clone(&pipes.stats);
     let mut decoder = match signing {
         Some(s) => FrameDecoder::with_signing(s),
         None => FrameDecoder::new(),
@@ -202,14 +226,10 @@ async fn run(
                 tracing::info!(link = %conn, "link open");
                 let stop = match io {
                     Io::Udp { socket, peer } => {
-                        pump_udp(socket, peer, &mut decoder, &frames_tx, &mut out_rx, &stats).await
+                        pump_udp(socket, peer, &mut decoder, &mut pipes).await
                     }
-                    Io::Tcp(stream) => {
-                        pump_stream(stream, &mut decoder, &frames_tx, &mut out_rx, &stats).await
-                    }
-                    Io::Serial(port) => {
-                        pump_stream(port, &mut decoder, &frames_tx, &mut out_rx, &stats).await
-                    }
+                    Io::Tcp(stream) => pump_stream(stream, &mut decoder, &mut pipes).await,
+                    Io::Serial(port) => pump_stream(port, &mut decoder, &mut pipes).await,
                 };
                 with(&stats, |s| s.connected = false);
                 match stop {
@@ -235,7 +255,7 @@ async fn run(
         loop {
             tokio::select! {
                 () = &mut wait => break,
-                msg = out_rx.recv() => match msg {
+                msg = pipes.out_rx.recv() => match msg {
                     Some(_) => with(&stats, |s| s.unsent_outbound += 1),
                     None => return,
                 },
@@ -248,12 +268,14 @@ async fn run(
 /// Hands decoded frames to the daemon; `false` when the daemon has gone.
 fn deliver(
     decoder: &mut FrameDecoder,
+    from: Option<SocketAddr>,
     frames_tx: &mpsc::Sender<Frame>,
     stats: &Mutex<LinkStats>,
 ) -> bool {
     let mut dropped = 0;
     let mut open = true;
-    while let Some(frame) = decoder.next_frame() {
+    while let Some(mut frame) = decoder.next_frame() {
+        frame.from = from;
         match frames_tx.try_send(frame) {
             Ok(()) => {}
             Err(mpsc::error::TrySendError::Full(_)) => dropped += 1,
@@ -280,10 +302,9 @@ async fn pump_udp(
     socket: UdpSocket,
     fixed_peer: Option<SocketAddr>,
     decoder: &mut FrameDecoder,
-    frames_tx: &mpsc::Sender<Frame>,
-    out_rx: &mut mpsc::Receiver<Vec<u8>>,
-    stats: &Mutex<LinkStats>,
+    pipes: &mut Pipes,
 ) -> Stop {
+    let (frames_tx, stats) = (&pipes.frames_tx, &*pipes.stats);
     let mut buf = vec![0u8; 65_536];
     let mut heard: Vec<(SocketAddr, tokio::time::Instant)> = Vec::new();
     loop {
@@ -307,7 +328,7 @@ async fn pump_udp(
                     }
                     with(stats, |s| s.bytes_in += n as u64);
                     decoder.push(&buf[..n]);
-                    let open = deliver(decoder, frames_tx, stats);
+                    let open = deliver(decoder, Some(from), frames_tx, stats);
                     decoder.end_of_datagram();
                     if !open {
                         return Stop::Shutdown;
@@ -318,13 +339,20 @@ async fn pump_udp(
                 Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => {}
                 Err(e) => return Stop::Dropped(e.to_string()),
             },
-            msg = out_rx.recv() => {
+            msg = pipes.out_rx.recv() => {
                 let Some(bytes) = msg else { return Stop::Shutdown };
                 let now = tokio::time::Instant::now();
                 heard.retain(|(_, t)| now.saturating_duration_since(*t) <= UDP_PEER_WINDOW);
                 let targets: Vec<SocketAddr> = match fixed_peer {
                     Some(p) => vec![p],
-                    None => heard.iter().map(|(a, _)| *a).collect(),
+                    None => {
+                        let pinned = pipes.pinned_peer.lock().ok().and_then(|p| *p);
+                        let mut t: Vec<SocketAddr> = heard.iter().map(|(a, _)| *a).collect();
+                        if let Some(p) = pinned.filter(|p| !t.contains(p)) {
+                            t.push(p);
+                        }
+                        t
+                    }
                 };
                 if targets.is_empty() {
                     with(stats, |s| s.unsent_outbound += 1);
@@ -343,10 +371,9 @@ async fn pump_udp(
 async fn pump_stream<S: AsyncRead + AsyncWrite + Unpin>(
     mut io: S,
     decoder: &mut FrameDecoder,
-    frames_tx: &mpsc::Sender<Frame>,
-    out_rx: &mut mpsc::Receiver<Vec<u8>>,
-    stats: &Mutex<LinkStats>,
+    pipes: &mut Pipes,
 ) -> Stop {
+    let (frames_tx, stats) = (&pipes.frames_tx, &*pipes.stats);
     let mut buf = vec![0u8; READ_BUFFER_LEN];
     loop {
         tokio::select! {
@@ -355,13 +382,13 @@ async fn pump_stream<S: AsyncRead + AsyncWrite + Unpin>(
                 Ok(n) => {
                     with(stats, |s| s.bytes_in += n as u64);
                     decoder.push(&buf[..n]);
-                    if !deliver(decoder, frames_tx, stats) {
+                    if !deliver(decoder, None, frames_tx, stats) {
                         return Stop::Shutdown;
                     }
                 }
                 Err(e) => return Stop::Dropped(e.to_string()),
             },
-            msg = out_rx.recv() => match msg {
+            msg = pipes.out_rx.recv() => match msg {
                 None => return Stop::Shutdown,
                 Some(bytes) => match io.write_all(&bytes).await {
                     Ok(()) => with(stats, |s| { s.bytes_out += bytes.len() as u64; s.frames_out += 1; }),

@@ -63,6 +63,7 @@ pub struct TelemetryParams {
     pub rate_check_period_s: f64,
     pub rate_tolerance_frac: f64,
     pub stale_after_s: f64,
+    pub position_jump_max_m: f64,
     /// "home" (the autopilot's HOME_POSITION) or "configured".
     pub origin: OriginSource,
     pub origin_lat_deg: Option<f64>,
@@ -357,6 +358,13 @@ impl DaemonParams {
             1.0,
         );
         c.range("telemetry.stale_after_s", t.stale_after_s, "s", 0.05, 5.0);
+        c.range(
+            "telemetry.position_jump_max_m",
+            t.position_jump_max_m,
+            "m",
+            5.0,
+            1000.0,
+        );
         match t.origin {
             OriginSource::Configured => {
                 for (key, v) in [

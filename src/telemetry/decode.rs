@@ -31,6 +31,9 @@ pub struct TelemetryStats {
     pub rejected_nonfinite: u64,
     /// Samples with physically impossible values.
     pub rejected_out_of_range: u64,
+    /// Positions refused as a jump the last position and velocity cannot
+    /// explain (a GPS glitch).
+    pub rejected_jump: u64,
     /// Samples older than what the state already holds.
     pub out_of_order: u64,
     /// Messages the daemon does not use.
@@ -56,12 +59,35 @@ pub enum TelemetryEvent {
         severity: u8,
         text: String,
     },
+    /// A position jumped `jump_m` from where it was predicted: refused
+    /// (`believed` false), or, once it persisted past the staleness limit,
+    /// taken as the truth.
+    PositionJump {
+        jump_m: f64,
+        believed: bool,
+    },
 }
 
 #[derive(Debug, Clone, Copy)]
 enum Reject {
     NonFinite,
     OutOfRange,
+    Jump,
+}
+
+/// Acceleration allowed between two positions on top of
+/// `position_jump_max_m` (2 g: more than this airframe can pull).
+const JUMP_ACCEL_MPS2: f64 = 2.0 * G_MPS2;
+
+/// What an autopilot's STATUSTEXT says, safe to put in a log line: up to
+/// the first NUL, invalid UTF-8 replaced, control characters (newlines,
+/// terminal escapes that could forge or hide log lines) shown as `?`.
+pub fn printable_text(bytes: &[u8]) -> String {
+    let end = bytes.iter().position(|&b| b == 0).unwrap_or(bytes.len());
+    String::from_utf8_lossy(&bytes[..end])
+        .chars()
+        .map(|c| if c.is_control() { '?' } else { c })
+        .collect()
 }
 
 /// Builds and owns the [`VehicleState`].
@@ -72,6 +98,10 @@ pub struct TelemetryDecoder {
     frame: Option<LocalFrame>,
     configured_origin: Option<Geodetic>,
     stale_after_s: f64,
+    position_jump_max_m: f64,
+    /// The last position was refused as a jump (so the next believed one
+    /// after it is reported).
+    in_jump: Option<f64>,
     throttle_channel: u8,
     throttle_pwm_min_us: f64,
     throttle_pwm_max_us: f64,
@@ -110,6 +140,8 @@ impl TelemetryDecoder {
             frame: None,
             configured_origin,
             stale_after_s: t.stale_after_s,
+            position_jump_max_m: t.position_jump_max_m,
+            in_jump: None,
             throttle_channel: t.throttle_servo_channel,
             throttle_pwm_min_us: t.throttle_pwm_min_us,
             throttle_pwm_max_us: t.throttle_pwm_max_us,
@@ -149,6 +181,7 @@ impl TelemetryDecoder {
             Ok(false) => {}
             Err(Reject::NonFinite) => self.stats.rejected_nonfinite += 1,
             Err(Reject::OutOfRange) => self.stats.rejected_out_of_range += 1,
+            Err(Reject::Jump) => self.stats.rejected_jump += 1,
         }
     }
 
@@ -182,6 +215,45 @@ impl TelemetryDecoder {
                 self.state.t_s = Some(t_s);
             }
         }
+    }
+
+    /// Refuses a position the last fresh one and its velocity cannot
+    /// explain. Only a fresh predecessor gates: after a gap (or a run of
+    /// refused glitches) as long as the staleness limit the new position is
+    /// believed, so a real jump (a GPS reset) costs one stale period in
+    /// which nothing is commanded, never the aircraft's position for good.
+    fn gate_jump(&mut self, ned: Vector3<f64>, t_s: f64) -> Result<(), Reject> {
+        let prev = self.state.position.as_ref();
+        let prev_ned = prev.and_then(|p| p.value.ned_m);
+        let vel = self.state.vel_ned_mps.as_ref();
+        let (Some(prev), Some(prev_ned), Some(vel)) = (prev, prev_ned, vel) else {
+            return Ok(());
+        };
+        let dt_s = t_s - prev.t_s;
+        if dt_s < 0.0 {
+            return Ok(()); // older than what we hold: `store` refuses it
+        }
+        let jump_m = (ned - (prev_ned + vel.value * dt_s.max(0.0))).norm();
+        if (0.0..=self.stale_after_s).contains(&dt_s) {
+            let allowed_m = self.position_jump_max_m + 0.5 * JUMP_ACCEL_MPS2 * dt_s * dt_s;
+            if jump_m > allowed_m {
+                if self.in_jump.is_none() {
+                    self.events.push(TelemetryEvent::PositionJump {
+                        jump_m,
+                        believed: false,
+                    });
+                }
+                self.in_jump = Some(jump_m);
+                return Err(Reject::Jump);
+            }
+        } else if self.in_jump.is_some() {
+            self.events.push(TelemetryEvent::PositionJump {
+                jump_m,
+                believed: true,
+            });
+        }
+        self.in_jump = None;
+        Ok(())
     }
 
     /// Stores `value` at `t_s` unless the field already holds something newer.
@@ -223,13 +295,16 @@ impl TelemetryDecoder {
                 let t = f64::from(p.time_boot_ms) * 1e-3;
                 let geodetic = Geodetic::from_deg(lat_deg, lon_deg, f64::from(p.alt) * 1e-3);
                 let vel = Vector3::new(f64::from(p.vx), f64::from(p.vy), f64::from(p.vz)) * 1e-2;
-                self.clock(t);
                 let local = self.frame.map(|f| {
                     (
                         f.ned_from_geodetic(&geodetic),
                         f.local_from_geodetic(&geodetic),
                     )
                 });
+                if let Some((ned, _)) = local {
+                    self.gate_jump(ned, t)?;
+                }
+                self.clock(t);
                 let position = Position {
                     geodetic,
                     alt_rel_home_m: f64::from(p.relative_alt) * 1e-3,
@@ -517,13 +592,7 @@ impl TelemetryDecoder {
                 ))
             }
             M::STATUSTEXT(s) => {
-                let text = s
-                    .text
-                    .to_str()
-                    .unwrap_or("(not UTF-8)")
-                    .chars()
-                    .take(50)
-                    .collect();
+                let text = printable_text(&s.text[..]);
                 self.events.push(TelemetryEvent::StatusText {
                     severity: s.severity as u8,
                     text,

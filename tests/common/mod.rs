@@ -32,6 +32,7 @@ pub fn from(system: u8, component: u8, message: MavMessage) -> Frame {
         signed: false,
         raw: Vec::new(),
         message,
+        from: None,
     }
 }
 
