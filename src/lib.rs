@@ -10,6 +10,7 @@ pub mod control;
 pub mod daemon;
 pub mod demo;
 pub mod executive;
+pub mod fuzzing;
 pub mod geo;
 pub mod guidance;
 pub mod link;
