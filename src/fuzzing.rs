@@ -82,7 +82,13 @@ fn fixture() -> &'static Fixture {
 }
 
 /// A MAVLink 2 frame with a correct checksum around any payload.
-fn checksummed_frame(seq: u8, system: u8, component: u8, msg_id: u32, payload: &[u8]) -> Vec<u8> {
+pub fn checksummed_frame(
+    seq: u8,
+    system: u8,
+    component: u8,
+    msg_id: u32,
+    payload: &[u8],
+) -> Vec<u8> {
     let id = msg_id.to_le_bytes();
     let mut f = vec![
         0xFD,

@@ -196,12 +196,27 @@ fn a_clock_that_jumps_back_is_a_reboot_and_clears_the_state() {
         rpm1: 3000.0,
         rpm2: -1.0,
     }));
-    d.apply(&MavMessage::ATTITUDE(m::ATTITUDE_DATA {
-        time_boot_ms: 5_000,
-        ..Default::default()
-    }));
+    // Given one old sample between current ones (a replay, a frame delayed
+    // in a router), it is refused and nothing is cleared;
+    for t_ms in [5_000, 600_050] {
+        d.apply(&MavMessage::ATTITUDE(m::ATTITUDE_DATA {
+            time_boot_ms: t_ms,
+            ..Default::default()
+        }));
+    }
+    assert_eq!(d.stats().reboots, 0);
+    assert_eq!(d.stats().out_of_order, 1);
+    assert!(d.state().engine_rpm.is_some());
+    // when the clock restarts and stays restarted (8 samples, 0.4 s at
+    // 20 Hz), it is a reboot.
+    for k in 0..8 {
+        d.apply(&MavMessage::ATTITUDE(m::ATTITUDE_DATA {
+            time_boot_ms: 5_000 + k * 50,
+            ..Default::default()
+        }));
+    }
     assert_eq!(d.stats().reboots, 1);
-    assert_eq!(d.state().t_s, Some(5.0));
+    assert!((d.state().t_s.unwrap() - 5.35).abs() < 1e-9);
     assert!(
         d.state().engine_rpm.is_none(),
         "nothing from before the reboot survives"

@@ -31,6 +31,8 @@ pub struct LoopRun {
     /// The run was stopped by the fault hook and the daemon shut down.
     pub stopped_at_s: Option<f64>,
     pub session: Session,
+    /// What the daemon's frame decoder threw away.
+    pub link_in: masc::link::FrameStats,
 }
 
 impl LoopRun {
@@ -65,6 +67,14 @@ pub trait LinkFault {
     /// Stop here and shut the daemon down (its clean hand-back is delivered).
     fn stop(&mut self, _t_s: f64) -> bool {
         false
+    }
+    /// Changes, drops or adds to what the autopilot sends at `t_s` (a
+    /// man in the middle, a glitching sensor, a replay).
+    fn tamper(&mut self, _t_s: f64, _msgs: &mut Vec<MavMessage>) {}
+    /// Bytes that reach the daemon's link at `t_s` besides the autopilot's
+    /// (noise, other systems, forged frames), before the autopilot's.
+    fn extra_bytes(&mut self, _t_s: f64) -> Vec<u8> {
+        Vec::new()
     }
 }
 
@@ -111,8 +121,17 @@ pub fn fly_with(mut bridge: Bridge, mut session: Session, fault: &mut dyn LinkFa
             stopped_at_s = Some(t);
             break;
         }
-        let msgs = bridge.step();
+        let mut msgs = bridge.step();
+        fault.tamper(t, &mut msgs);
         let up = fault.uplink(t);
+        let extra = fault.extra_bytes(t);
+        if !extra.is_empty() {
+            to_daemon.push(&extra);
+            while let Some(f) = to_daemon.next_frame() {
+                let out = session.on_frame(f, now);
+                deliver(out, &mut bridge, &mut sent);
+            }
+        }
         for m in msgs {
             if !up {
                 continue;
@@ -147,5 +166,36 @@ pub fn fly_with(mut bridge: Bridge, mut session: Session, fault: &mut dyn LinkFa
         heartbeats,
         stopped_at_s,
         session,
+        link_in: to_daemon.stats(),
     }
+}
+
+/// A bridge and a daemon session from files: the scenario (with its sites
+/// and aircraft), and the daemon's parameters with `key=value` overrides.
+///
+/// # Panics
+/// A file that does not load: these are the project's own test inputs.
+pub fn from_files(
+    scenario_path: &std::path::Path,
+    params_path: &std::path::Path,
+    opts: &crate::BridgeOptions,
+    overrides: &[(&str, &str)],
+) -> (Bridge, Session) {
+    use masc::params::{AircraftProfile, DaemonParams, Scenario, SiteSet};
+    let scenario = Scenario::load(scenario_path).expect("scenario");
+    let profile = AircraftProfile::load(&crate::profile_path(
+        scenario_path,
+        &scenario.aircraft,
+        None,
+    ))
+    .expect("the scenario's aircraft");
+    let overrides: Vec<(String, String)> = overrides
+        .iter()
+        .map(|(k, v)| (k.to_string(), v.to_string()))
+        .collect();
+    let p = DaemonParams::load(params_path, &overrides).expect("daemon parameters");
+    let daemon_profile = AircraftProfile::load(&p.aircraft_path()).expect("daemon profile");
+    let sites = SiteSet::load(scenario_path).expect("sites");
+    let session = Session::with_aircraft(p, daemon_profile, Some(sites));
+    (Bridge::new(scenario, profile, opts), session)
 }

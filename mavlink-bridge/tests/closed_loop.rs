@@ -3,12 +3,11 @@
 
 use std::path::{Path, PathBuf};
 
-use masc::daemon::Session;
 use masc::link::MavMessage;
-use masc::params::{AircraftProfile, DaemonParams, Scenario, SiteSet};
+use masc::params::{AircraftProfile, Scenario};
 use mavlink::dialects::ardupilotmega::{MavCmd, MavSeverity};
-use mavlink_bridge::inprocess::{fly, fly_with, LinkFault, LoopRun};
-use mavlink_bridge::{Bridge, BridgeOptions, FaceKind};
+use mavlink_bridge::inprocess::{fly, fly_with, from_files, LinkFault, LoopRun};
+use mavlink_bridge::{BridgeOptions, FaceKind};
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
@@ -34,23 +33,12 @@ fn run_with(
     overrides: &[(&str, &str)],
     fault: Option<&mut dyn LinkFault>,
 ) -> LoopRun {
-    let scenario_path = root().join(scenario);
-    let scenario = Scenario::load(&scenario_path).unwrap();
-    let profile = AircraftProfile::load(&mavlink_bridge::profile_path(
-        &scenario_path,
-        &scenario.aircraft,
-        None,
-    ))
-    .unwrap();
-    let overrides: Vec<(String, String)> = overrides
-        .iter()
-        .map(|(k, v)| (k.to_string(), v.to_string()))
-        .collect();
-    let p = DaemonParams::load(&root().join(params), &overrides).unwrap();
-    let daemon_profile = AircraftProfile::load(&p.aircraft_path()).unwrap();
-    let sites = SiteSet::load(&scenario_path).unwrap();
-    let session = Session::with_aircraft(p, daemon_profile, Some(sites));
-    let bridge = Bridge::new(scenario, profile, &opts);
+    let (bridge, session) = from_files(
+        &root().join(scenario),
+        &root().join(params),
+        &opts,
+        overrides,
+    );
     match fault {
         Some(f) => fly_with(bridge, session, f),
         None => fly(bridge, session),

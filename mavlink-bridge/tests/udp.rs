@@ -53,13 +53,32 @@ struct Flown {
     events: Vec<Value>,
     bridge_stderr: String,
     tlog_dir: PathBuf,
+    /// The daemon's last snapshot (written as it stops).
+    snapshot: Value,
+    /// The daemon's peak resident memory, kB (VmHWM, read before it stops).
+    masc_peak_rss_kb: u64,
 }
+
+/// Something that talks to the daemon's port while the bridge flies; it
+/// gets the port and stops when the flag is set.
+type Intruder = fn(u16, &std::sync::atomic::AtomicBool);
 
 fn fly(scenario: &str, params: &str, face: &str, speedup: f64) -> Flown {
     fly_sim(scenario, params, face, speedup, "builtin")
 }
 
 fn fly_sim(scenario: &str, params: &str, face: &str, speedup: f64, sim: &str) -> Flown {
+    fly_sim_with(scenario, params, face, speedup, sim, None)
+}
+
+fn fly_sim_with(
+    scenario: &str,
+    params: &str,
+    face: &str,
+    speedup: f64,
+    sim: &str,
+    intruder: Option<Intruder>,
+) -> Flown {
     let dir = std::env::temp_dir().join(format!("masc-udp-{sim}-{face}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let _ = std::fs::remove_dir_all(&dir);
@@ -80,10 +99,17 @@ fn fly_sim(scenario: &str, params: &str, face: &str, speedup: f64, sim: &str) ->
         .arg(&events)
         .arg("--tlog-dir")
         .arg(dir.join("tlog"))
+        .arg("--snapshot")
+        .arg(dir.join("snapshot.json"))
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let intruding = intruder.map(|f| {
+        let stop = std::sync::Arc::clone(&stop);
+        std::thread::spawn(move || f(port, &stop))
+    });
     let bridge = Command::new(env!("CARGO_BIN_EXE_mavlink-bridge"))
         .args(["--sim", sim, "--face", face, "--scenario"])
         .arg(&scenario)
@@ -95,6 +121,11 @@ fn fly_sim(scenario: &str, params: &str, face: &str, speedup: f64, sim: &str) ->
         .stderr(Stdio::piped())
         .output()
         .unwrap();
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    if let Some(h) = intruding {
+        h.join().unwrap();
+    }
+    let masc_peak_rss_kb = peak_rss_kb(masc.id());
     let status = terminate(&mut masc);
     let bridge_stderr = String::from_utf8_lossy(&bridge.stderr).to_string();
     assert!(bridge.status.success(), "bridge failed:\n{bridge_stderr}");
@@ -105,12 +136,25 @@ fn fly_sim(scenario: &str, params: &str, face: &str, speedup: f64, sim: &str) ->
         .lines()
         .map(|l| serde_json::from_str(l).unwrap())
         .collect();
+    let snapshot =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("snapshot.json")).unwrap()).unwrap();
     Flown {
         report,
         events,
         bridge_stderr,
         tlog_dir: dir.join("tlog"),
+        snapshot,
+        masc_peak_rss_kb,
     }
+}
+
+fn peak_rss_kb(pid: u32) -> u64 {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+        .unwrap_or(0)
 }
 
 fn kinds(f: &Flown) -> Vec<String> {
@@ -365,4 +409,108 @@ fn jsbsim_over_udp_flies_paper_trial1_end_to_end_onto_site1() {
         f.report, f.bridge_stderr
     );
     assert_eq!(f.report["site"], "site1");
+}
+
+/// From other addresses, all through the glide: the autopilot's own ids
+/// with a pilot's FBWA in the HEARTBEAT (believed, it would end the
+/// takeover) and a position 5 km away; and a flood of noise and of valid
+/// frames from 16 addresses (twice the peers the link remembers): bursts
+/// of 1000 datagrams every 100 ms, as fast as this machine sends them
+/// (about 2 500 a second measured here beside the two programs).
+fn spoof_and_flood(port: u16, stop: &std::sync::atomic::AtomicBool) {
+    use masc::link::{ComponentAddr, ComponentId, FrameEncoder, MavMessage, SystemId};
+    use mavlink::dialects::ardupilotmega as m;
+    let to = std::net::SocketAddr::from(([127, 0, 0, 1], port));
+    let sockets: Vec<std::net::UdpSocket> = (0..16)
+        .map(|_| std::net::UdpSocket::bind("127.0.0.1:0").unwrap())
+        .collect();
+    let addr = |system, component| ComponentAddr {
+        system: SystemId(system),
+        component: ComponentId(component),
+    };
+    let mut forger = FrameEncoder::new(addr(1, 1));
+    let mut crowd = FrameEncoder::new(addr(7, 1));
+    let mut rng: u64 = 0x2545_F491_4F6C_DD1D;
+    let mut t_ms = 0u32;
+    // After the daemon has heard the real autopilot (the bridge's first
+    // HEARTBEAT comes at once): the first autopilot heard is the one
+    // believed, which is why link.autopilot_system_id and signing exist.
+    std::thread::sleep(Duration::from_millis(1000));
+    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+        t_ms += 100;
+        let fbwa = forger.encode(&MavMessage::HEARTBEAT(m::HEARTBEAT_DATA {
+            custom_mode: 5,
+            mavtype: m::MavType::MAV_TYPE_FIXED_WING,
+            autopilot: m::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+            base_mode: m::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED
+                | m::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+            system_status: m::MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        }));
+        let far = forger.encode(&MavMessage::GLOBAL_POSITION_INT(
+            m::GLOBAL_POSITION_INT_DATA {
+                time_boot_ms: 3_000_000_000,
+                lat: -353_632_610 + 450_000,
+                lon: 1_491_652_300,
+                alt: 784_000,
+                relative_alt: 200_000,
+                ..Default::default()
+            },
+        ));
+        let _ = sockets[0].send_to(&fbwa, to);
+        let _ = sockets[0].send_to(&far, to);
+        for k in 0..1000 {
+            let s = &sockets[k % sockets.len()];
+            if k % 2 == 0 {
+                let mut noise = [0u8; 200];
+                for b in noise.iter_mut() {
+                    rng ^= rng << 13;
+                    rng ^= rng >> 7;
+                    rng ^= rng << 17;
+                    *b = rng as u8;
+                }
+                let _ = s.send_to(&noise, to);
+            } else {
+                let f = crowd.encode(&MavMessage::ATTITUDE(m::ATTITUDE_DATA {
+                    time_boot_ms: t_ms,
+                    roll: 1.0,
+                    ..Default::default()
+                }));
+                let _ = s.send_to(&f, to);
+            }
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+#[test]
+fn forged_autopilot_frames_and_a_flood_from_other_addresses_change_nothing() {
+    let f = fly_sim_with(
+        "params/scenarios/arduplane-sitl-loiter-190m.toml",
+        "params/arduplane-sitl.toml",
+        "ardupilot",
+        4.0,
+        "builtin",
+        Some(spoof_and_flood),
+    );
+    let k = kinds(&f);
+    println!("{:#}", f.snapshot["peer"]);
+    println!("{:#}", f.snapshot["link"]);
+    println!("masc peak RSS {} kB", f.masc_peak_rss_kb);
+    // The glide was flown to the end: the forged FBWA never handed back.
+    assert_eq!(f.report["outcome"], "landed", "{:#}\n{k:?}", f.report);
+    assert_eq!(f.report["site"], "strip");
+    assert!(!k.iter().any(|x| x == "handed_back"), "{k:?}");
+    assert!(k.iter().any(|x| x == "landed"), "{k:?}");
+    let peer = &f.snapshot["peer"];
+    assert!(peer["spoofed_frames"].as_u64().unwrap() > 100, "{peer}");
+    assert!(peer["foreign_frames"].as_u64().unwrap() > 10_000, "{peer}");
+    assert_eq!(peer["address_changes"], 0, "{peer}");
+    let link = &f.snapshot["link"];
+    assert!(
+        link["decoder"]["bytes_skipped"].as_u64().unwrap() > 1_000_000,
+        "{link}"
+    );
+    // Memory stays bounded under the flood (the queues are).
+    assert!(f.masc_peak_rss_kb < 150_000, "{} kB", f.masc_peak_rss_kb);
 }

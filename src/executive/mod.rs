@@ -943,12 +943,11 @@ impl Executive {
         if t_s - self.last_named_value_t_s >= self.cfg.named_value_period_s {
             self.last_named_value_t_s = t_s;
             let ms = (t_s * 1000.0) as u32;
-            let margin = self
-                .glide
-                .as_ref()
-                .and_then(LiveGlide::margin_m)
-                .unwrap_or(f64::NAN);
-            self.out.push(named_value("MASC_MRG", margin, ms));
+            // No margin is known before the first plan's continuation:
+            // say nothing rather than a NaN a ground station would plot.
+            if let Some(margin) = self.glide.as_ref().and_then(LiveGlide::margin_m) {
+                self.out.push(named_value("MASC_MRG", margin, ms));
+            }
             self.out.push(named_value(
                 "MASC_PHS",
                 phase_number(step.guidance.phase),

@@ -170,6 +170,9 @@ async fn open(conn: &ConnectionString) -> std::io::Result<Io> {
                 "[::]:0".parse().map_err(std::io::Error::other)?
             };
             let socket = UdpSocket::bind(local).await?;
+            // Connected: the kernel drops datagrams from any other address,
+            // so nobody else on the network can speak for the autopilot.
+            socket.connect(target).await?;
             Ok(Io::Udp {
                 socket,
                 peer: Some(target),
@@ -358,7 +361,12 @@ async fn pump_udp(
                     with(stats, |s| s.unsent_outbound += 1);
                 }
                 for to in targets {
-                    match socket.send_to(&bytes, to).await {
+                    let sent = if fixed_peer.is_some() {
+                        socket.send(&bytes).await
+                    } else {
+                        socket.send_to(&bytes, to).await
+                    };
+                    match sent {
                         Ok(n) => with(stats, |s| { s.bytes_out += n as u64; s.frames_out += 1; }),
                         Err(e) => with(stats, |s| { s.unsent_outbound += 1; s.last_error = Some(e.to_string()); }),
                     }

@@ -19,6 +19,9 @@ use crate::units::{wrap_2pi, wrap_pi, G_MPS2};
 
 /// A backwards jump of the vehicle clock larger than this is a reboot.
 const REBOOT_BACKSTEP_S: f64 = 2.0;
+/// Consecutive samples that far behind the clock that make a reboot (at
+/// the 20–50 Hz of attitude and IMU, a few tenths of a second).
+const REBOOT_CONFIRM_SAMPLES: u32 = 8;
 /// HOME_POSITION moving by more than this re-anchors the local frame.
 const HOME_MOVED_M: f64 = 1.0;
 
@@ -102,6 +105,8 @@ pub struct TelemetryDecoder {
     /// The last position was refused as a jump (so the next believed one
     /// after it is reported).
     in_jump: Option<f64>,
+    /// Consecutive samples far behind the clock (see [`Self::clock`]).
+    reboot_evidence: u32,
     throttle_channel: u8,
     throttle_pwm_min_us: f64,
     throttle_pwm_max_us: f64,
@@ -142,6 +147,7 @@ impl TelemetryDecoder {
             stale_after_s: t.stale_after_s,
             position_jump_max_m: t.position_jump_max_m,
             in_jump: None,
+            reboot_evidence: 0,
             throttle_channel: t.throttle_servo_channel,
             throttle_pwm_min_us: t.throttle_pwm_min_us,
             throttle_pwm_max_us: t.throttle_pwm_max_us,
@@ -191,10 +197,21 @@ impl TelemetryDecoder {
     }
 
     /// Advances the vehicle clock (older samples are refused field by
-    /// field in [`Self::store`]).
-    fn clock(&mut self, t_s: f64) {
+    /// field in [`Self::store`]). Returns false for a sample that must not
+    /// be stored: one far behind the clock that is not (yet) a reboot.
+    fn clock(&mut self, t_s: f64) -> bool {
         match self.state.t_s {
             Some(prev) if t_s < prev - REBOOT_BACKSTEP_S => {
+                // A reboot restarts the clock and then every sample is on the
+                // new one; a single old sample is a replay or a delayed
+                // frame. Believe the reboot only after a run of them with
+                // nothing from the current clock in between.
+                self.reboot_evidence += 1;
+                if self.reboot_evidence < REBOOT_CONFIRM_SAMPLES {
+                    self.stats.out_of_order += 1;
+                    return false;
+                }
+                self.reboot_evidence = 0;
                 // The autopilot rebooted: nothing we hold describes it any more.
                 self.stats.reboots += 1;
                 self.events.push(TelemetryEvent::VehicleRebooted {
@@ -209,12 +226,14 @@ impl TelemetryDecoder {
                 self.state.t_s = Some(t_s);
             }
             Some(prev) => {
+                self.reboot_evidence = 0;
                 self.state.t_s = Some(prev.max(t_s));
             }
             None => {
                 self.state.t_s = Some(t_s);
             }
         }
+        true
     }
 
     /// Refuses a position the last fresh one and its velocity cannot
@@ -304,7 +323,9 @@ impl TelemetryDecoder {
                 if let Some((ned, _)) = local {
                     self.gate_jump(ned, t)?;
                 }
-                self.clock(t);
+                if !self.clock(t) {
+                    return Ok(false);
+                }
                 let position = Position {
                     geodetic,
                     alt_rel_home_m: f64::from(p.relative_alt) * 1e-3,
@@ -518,7 +539,9 @@ impl TelemetryDecoder {
                     }
                 }
                 let t = f64::from(r.time_boot_ms) / 1000.0;
-                self.clock(t);
+                if !self.clock(t) {
+                    return Ok(false);
+                }
                 Ok(Self::store(
                     &mut self.state.rc_inputs_us,
                     ch,
@@ -633,7 +656,9 @@ impl TelemetryDecoder {
             q_body_to_ned: q,
         };
         let t = f64::from(time_boot_ms) * 1e-3;
-        self.clock(t);
+        if !self.clock(t) {
+            return false;
+        }
         Self::store(&mut self.state.attitude, att, t, &mut self.stats)
     }
 
@@ -685,7 +710,9 @@ impl TelemetryDecoder {
                 return Ok(false);
             }
         }
-        self.clock(t_s);
+        if !self.clock(t_s) {
+            return Ok(false);
+        }
         let value = BodyAccel {
             accel_body_frd_mps2: accel,
             source,
