@@ -522,7 +522,8 @@ impl Session {
                 // its own mode with none of our targets. Stop (no mode to
                 // restore on a fresh autopilot) and watch for a new failure.
                 if let Some(ex) = self.executive.as_mut() {
-                    if ex.in_control() || ex.stage() != crate::executive::Stage::Monitoring {
+                    use crate::executive::Stage;
+                    if matches!(ex.stage(), Stage::Planning | Stage::Gliding) {
                         ex.hand_back(crate::executive::HandBack::AutopilotRebooted, false);
                     }
                 }

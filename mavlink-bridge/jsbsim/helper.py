@@ -5,16 +5,19 @@ line protocol over stdin/stdout, so the bridge can lock-step it as fast as
 the CPU allows. SI units on the wire; JSBSim's own units stay in here.
 
   init <json>   {"model","dt_s","lat_deg","lon_deg","h_sl_m","psi_deg","vc_mps",
-                 "terrain_sl_m","throttle","wind_ned_mps":[n,e,d]}
+                 "terrain_sl_m","throttle","wind_ned_mps":[n,e,d],
+                 "turbulence": null | {"severity","w20_mps","seed"}}
                 -> "ok <dt_s> <throttle> <mixture> <pitch trim> <theta_rad>" after
                    trimming level flight with the engine running
   step <n> <aileron> <elevator> <rudder> <throttle> <mixture> <wn> <we> <wd>
-                -> state: t lat lon h_sl vn ve vd phi theta psi p q r vc vt rpm ax wow h_agl
+                -> state: t lat lon h_sl vn ve vd phi theta psi p q r vc vt rpm ax wow
+                   h_agl beta turb_n turb_e turb_d
   quit
 
 Controls are JSBSim's normalised commands (-1..1, throttle and mixture
 0..1); the pitch trim found by the trim stays applied. Wind is the air
-mass's velocity NED, m/s (where it blows to).
+mass's velocity NED, m/s (where it blows to), without turbulence: that is
+JSBSim's Milspec model, seeded, when "turbulence" is given.
 """
 import json
 import os
@@ -59,7 +62,15 @@ def main():
             fdm["atmosphere/wind-north-fps"] = wn / FT
             fdm["atmosphere/wind-east-fps"] = we / FT
             fdm["atmosphere/wind-down-fps"] = wd / FT
+            turb = a.get("turbulence")
+            if turb:
+                # Before run_ic: the seed feeds the generator it creates.
+                fdm["simulation/randomseed"] = turb["seed"] % 2147483647
             fdm.run_ic()
+            if turb:
+                fdm["atmosphere/turb-type"] = 3  # ttMilspec
+                fdm["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] = turb["w20_mps"] / FT
+                fdm["atmosphere/turbulence/milspec/severity"] = turb["severity"]
             fdm["propulsion/set-running"] = -1
             # Full rich floods the engine high up: lean with height, as a pilot
             # would (0.8 at 3000 m keeps the c172p running at full power).
@@ -110,6 +121,9 @@ def main():
                 max(fdm["gear/unit[0]/WOW"], fdm["gear/unit[1]/WOW"], fdm["gear/unit[2]/WOW"]),
                 fdm["position/h-agl-ft"] * FT,
                 fdm["aero/beta-rad"],
+                fdm["atmosphere/turb-north-fps"] * FT,
+                fdm["atmosphere/turb-east-fps"] * FT,
+                fdm["atmosphere/turb-down-fps"] * FT,
             )
             out.write(" ".join(f"{x:.9g}" for x in s) + "\n")
             out.flush()

@@ -15,11 +15,17 @@
 //! Scenario → JSBSim: origin + initial north/east → `ic/lat-geod-deg`,
 //! `ic/long-gc-deg`; origin alt + initial height → `ic/h-sl-ft`; terrain
 //! height → `ic/terrain-elevation-ft`; heading → `ic/psi-true-deg`; airspeed
-//! → `ic/vc-kts`; the weather (steady wind, shear with height, gusts,
-//! turbulence: MASC's [`WindField`](masc::model::weather::WindField), seeded
-//! by `weather.seed`) → `atmosphere/wind-{north,east,down}-fps` every step;
-//! the failure → `fcs/mixture-cmd-norm` 0 (fuel cut: the engine stops and the
-//! propeller spins down as measured); a recovery → mixture back.
+//! → `ic/vc-kts`; the steady wind, its shear with height and the gusts
+//! (MASC's [`WindField`](masc::model::weather::WindField), seeded by
+//! `weather.seed`, without its turbulence) → `atmosphere/wind-{north,east,
+//! down}-fps` every step; the turbulence is JSBSim's own Milspec model (see
+//! [`Milspec`]): `weather.turbulence_pct` → `atmosphere/turb-type` 3,
+//! `atmosphere/turbulence/milspec/severity` and `…/windspeed_at_20ft_AGL-fps`,
+//! `weather.seed` → `simulation/randomseed`. The failure: kind "stop" →
+//! `fcs/mixture-cmd-norm` 0 (fuel cut: the engine stops and the propeller
+//! spins down as measured); kind "partial" → `fcs/throttle-cmd-norm` capped
+//! at `thrust_fraction` (the piston model's power follows the manifold
+//! pressure, which follows the throttle); a recovery → both back.
 
 use std::io::{BufRead, BufReader, Write};
 use std::path::PathBuf;
@@ -55,6 +61,65 @@ pub struct JsbsimStart {
     pub airspeed_mps: f64,
     pub terrain_height_m: f64,
     pub wind_ne_mps: [f64; 2],
+    pub turbulence: Option<Milspec>,
+}
+
+/// JSBSim's Milspec (MIL-F-8785C / MIL-HDBK-1797) turbulence for a
+/// scenario's `turbulence_pct`.
+///
+/// Milspec's intensity comes from two inputs: below 1000 ft above the
+/// ground from the wind at 20 ft (σ_w = 0.1 · W20), above 2000 ft from a
+/// severity (probability-of-exceedance index 1–7), blended between. So that
+/// one scenario means the same on both backends:
+/// - W20 is the larger of the scenario's steady wind near the ground and
+///   the wind whose σ_w equals the built-in model's vertical σ for that
+///   percentage (0.05 m/s per percent, so W20 = 0.5 m/s per percent);
+/// - the severity is the one whose horizontal σ at altitude is nearest to
+///   the built-in model's, 0.1 m/s per percent; the σ per severity is
+///   [`MILSPEC_SIGMA_MPS`], measured here. Severity is an integer in
+///   JSBSim, so the paper's 8–10 % (σ 0.8–1 m/s) get severity 2 (0.55 m/s):
+///   weaker than the built-in model's. With severity 3 (1.75 m/s; nearest
+///   on a log scale) two of the paper's five weather cases land short on
+///   JSBSim (measured: 699 m and 316 m): the planner has no turbulence
+///   margin yet (see the validation issue).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Milspec {
+    pub severity: u8,
+    pub w20_mps: f64,
+    pub seed: u64,
+}
+
+/// Horizontal turbulence σ by Milspec severity 1–7, m/s: JSBSim 1.3.3's
+/// c172p at 2000 m, 90 s per severity (the mean of north and east).
+pub const MILSPEC_SIGMA_MPS: [f64; 7] = [0.13, 0.55, 1.75, 2.56, 3.75, 5.5, 6.9];
+
+/// The severity whose σ is nearest to `sigma_mps`.
+fn nearest_severity(sigma_mps: f64) -> u8 {
+    let best = MILSPEC_SIGMA_MPS
+        .iter()
+        .enumerate()
+        .min_by(|a, b| (a.1 - sigma_mps).abs().total_cmp(&(b.1 - sigma_mps).abs()))
+        .map_or(0, |(i, _)| i);
+    best as u8 + 1
+}
+
+impl Milspec {
+    pub fn from_weather(
+        w: &masc::params::scenario::Weather,
+        field: &masc::model::weather::WindField,
+        terrain_height_m: f64,
+    ) -> Option<Self> {
+        if w.turbulence_pct <= 0.0 {
+            return None;
+        }
+        let at_20ft = field.mean_ne_mps(terrain_height_m + 6.1);
+        let ground_wind_mps = at_20ft[0].hypot(at_20ft[1]);
+        Some(Self {
+            severity: nearest_severity(0.1 * w.turbulence_pct),
+            w20_mps: ground_wind_mps.max(0.5 * w.turbulence_pct),
+            seed: w.seed,
+        })
+    }
 }
 
 /// JSBSim's integration step, s (about; set to divide the bridge's step).
@@ -70,6 +135,10 @@ pub struct Jsbsim {
     mixture: f64,
     loops: AttitudeLoops,
     engine_running: bool,
+    /// Largest throttle the engine takes (a partial failure), 0–1.
+    throttle_cap: f64,
+    /// JSBSim makes the turbulence (Milspec), not the wind it is given.
+    milspec: bool,
     truth: Truth,
     wow: bool,
     beta_rad: f64,
@@ -128,6 +197,8 @@ impl Jsbsim {
             mixture: 1.0,
             loops: AttitudeLoops::new(profile),
             engine_running: true,
+            throttle_cap: 1.0,
+            milspec: start.turbulence.is_some(),
             truth: Truth {
                 t_s: 0.0,
                 north_m: start.north_m,
@@ -163,6 +234,7 @@ impl Jsbsim {
             "terrain_sl_m": origin_alt_m + start.terrain_height_m,
             "throttle": profile.engine.cruise_throttle_frac,
             "wind_ned_mps": [start.wind_ne_mps[0], start.wind_ne_mps[1], 0.0],
+            "turbulence": start.turbulence,
         });
         let reply = me.call(&format!("init {init}"))?;
         let v: Vec<f64> = reply
@@ -184,8 +256,10 @@ impl Jsbsim {
         me.mixture = v[2];
         me.loops.cruise_throttle = v[1];
         me.loops.pitch_trim_rad = v[4];
-        // One zero-length read of the state.
-        me.exchange(0, [0.0; 3], me.loops.cruise_throttle, [0.0; 3])?;
+        // One zero-length read of the state (in the start's wind: a zero
+        // here would also be written to JSBSim's wind for that instant).
+        let wind = [start.wind_ne_mps[0], start.wind_ne_mps[1], 0.0];
+        me.exchange(0, [0.0; 3], me.loops.cruise_throttle, wind)?;
         Ok(me)
     }
 
@@ -235,7 +309,7 @@ impl Jsbsim {
             .split_whitespace()
             .filter_map(|x| x.parse().ok())
             .collect();
-        if v.len() < 20 {
+        if v.len() < 23 {
             return Err(JsbsimError::Helper(format!("bad state: {reply}")));
         }
         let g = Geodetic::from_deg(v[1], v[2], v[3]);
@@ -256,7 +330,8 @@ impl Jsbsim {
             true_airspeed_mps: v[14],
             rpm: v[15],
             accel_x_mps2: v[16],
-            wind_ne_mps: [wind_ned[0], wind_ned[1]],
+            // What the air did: the wind given plus JSBSim's turbulence.
+            wind_ne_mps: [wind_ned[0] + v[20], wind_ned[1] + v[21]],
         };
         self.wow = v[17] > 0.5;
         self.beta_rad = v[19];
@@ -283,7 +358,7 @@ impl Jsbsim {
         self.exchange(
             self.per_step,
             surfaces,
-            throttle,
+            throttle.min(self.throttle_cap),
             [wind.ne_mps[0], wind.ne_mps[1], -wind.up_mps],
         )
     }
@@ -304,15 +379,23 @@ impl Plant for Jsbsim {
         self.truth
     }
 
-    fn fail_engine(&mut self, _thrust_fraction: f64) {
-        // A fuel cut: the engine stops, the propeller spins down as measured.
-        // (A partial failure would need a power limit JSBSim's piston model
-        // has no property for; it is flown as a stop.)
-        self.engine_running = false;
+    fn fail_engine(&mut self, thrust_fraction: f64) {
+        if thrust_fraction > 0.0 {
+            // A partial failure: the engine runs but cannot be opened up.
+            self.throttle_cap = thrust_fraction.min(1.0);
+        } else {
+            // A fuel cut: the engine stops, the propeller spins down as measured.
+            self.engine_running = false;
+        }
     }
 
     fn restore_engine(&mut self) {
         self.engine_running = true;
+        self.throttle_cap = 1.0;
+    }
+
+    fn own_turbulence(&self) -> bool {
+        self.milspec
     }
 
     fn name(&self) -> &'static str {

@@ -13,7 +13,7 @@ pub mod world;
 pub mod xplane;
 
 pub use face::{Face, FaceKind};
-pub use world::{Bridge, BridgeOptions};
+pub use world::{Bridge, BridgeOptions, JsbsimTurbulence};
 
 use std::path::{Path, PathBuf};
 

@@ -15,6 +15,12 @@ use mavlink_bridge::{profile_path, Bridge, BridgeOptions, FaceKind};
 use tokio::time::Instant;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum TurbArg {
+    Milspec,
+    Masc,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum Sim {
     Jsbsim,
     Xplane,
@@ -64,6 +70,10 @@ struct Args {
     /// Gaussian noise on the published attitude, position, airspeed, IMU.
     #[arg(long)]
     noise: bool,
+    /// JSBSim's turbulence: its own Milspec model, or the built-in model's
+    /// (fed in as wind).
+    #[arg(long, value_enum, default_value = "milspec")]
+    jsbsim_turbulence: TurbArg,
     /// ArduPlane AIRSPEED_MIN, m/s (the bank clamp below it).
     #[arg(long, default_value_t = 10.0)]
     airspeed_min: f64,
@@ -131,6 +141,10 @@ fn run(args: Args) -> Result<(), String> {
         noise: args.noise,
         airspeed_min_mps: args.airspeed_min,
         stall_prevention: !args.no_stall_prevention,
+        jsbsim_turbulence: match args.jsbsim_turbulence {
+            TurbArg::Milspec => mavlink_bridge::JsbsimTurbulence::Milspec,
+            TurbArg::Masc => mavlink_bridge::JsbsimTurbulence::Masc,
+        },
         ..BridgeOptions::default()
     };
     let bridge = match args.sim {

@@ -68,6 +68,11 @@ pub trait Plant {
     fn name(&self) -> &'static str;
     /// Weight on wheels, if the simulator knows (else the world compares
     /// the height with the ground).
+    /// The plant makes its own turbulence (JSBSim's Milspec): the wind it
+    /// is given then carries the steady wind, shear and gusts only.
+    fn own_turbulence(&self) -> bool {
+        false
+    }
     fn on_ground(&self) -> Option<bool> {
         None
     }

@@ -31,6 +31,19 @@ pub struct BridgeOptions {
     pub refuse_guided: u32,
     pub ack_without_switch: bool,
     pub rc5_high_at_s: Option<f64>,
+    /// Whose turbulence the JSBSim backend flies in.
+    pub jsbsim_turbulence: JsbsimTurbulence,
+}
+
+/// The JSBSim backend's turbulence: JSBSim's own Milspec model (the
+/// default: the higher-fidelity bench), or the built-in model's
+/// Gauss–Markov turbulence fed in as wind (what the paper-scenario tests
+/// fly; see [`crate::jsbsim::Milspec`] for why).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum JsbsimTurbulence {
+    #[default]
+    Milspec,
+    Masc,
 }
 
 impl Default for BridgeOptions {
@@ -43,6 +56,7 @@ impl Default for BridgeOptions {
             refuse_guided: 0,
             ack_without_switch: false,
             rc5_high_at_s: None,
+            jsbsim_turbulence: JsbsimTurbulence::default(),
         }
     }
 }
@@ -102,6 +116,14 @@ impl Bridge {
             airspeed_mps: s.airspeed_mps,
             terrain_height_m: scenario.terrain.height_m,
             wind_ne_mps: weather.mean_ne_mps(s.height_m),
+            turbulence: match opts.jsbsim_turbulence {
+                JsbsimTurbulence::Milspec => crate::jsbsim::Milspec::from_weather(
+                    &scenario.weather,
+                    &weather,
+                    scenario.terrain.height_m,
+                ),
+                JsbsimTurbulence::Masc => None,
+            },
         };
         let plant = crate::jsbsim::Jsbsim::new(python, &start, &profile, STEP_S)?;
         Ok(Self::with_plant(scenario, profile, opts, Box::new(plant)))
@@ -154,7 +176,11 @@ impl Bridge {
         let frame = scenario.frame();
         let i = scenario.initial;
         let heading = wrap_pi(scenario.initial_heading_rad());
-        let weather = WindField::new(&scenario.weather, i.height_m, scenario.terrain.height_m);
+        let mut plant_weather = scenario.weather;
+        if plant.own_turbulence() {
+            plant_weather.turbulence_pct = 0.0;
+        }
+        let weather = WindField::new(&plant_weather, i.height_m, scenario.terrain.height_m);
         let cfg = FaceConfig {
             airspeed_min_mps: opts.airspeed_min_mps,
             stall_prevention: opts.stall_prevention,
