@@ -629,3 +629,30 @@ fn the_pilots_rc_override_switch_hands_back() {
     assert!((40.0..41.1).contains(&last), "last target {last}");
     assert!(mode_commands(&r).iter().all(|(t, _)| *t < 40.0));
 }
+
+#[test]
+fn after_a_landing_an_autopilot_reboot_starts_a_new_flight_that_is_flown_too() {
+    // Given a daemon that has landed one aircraft,
+    let sc = root().join("params/scenarios/arduplane-sitl-loiter-190m.toml");
+    let opts = BridgeOptions::default();
+    let (bridge, session) = from_files(&sc, &root().join(SITL), &opts, &[]);
+    let first = fly(bridge, session);
+    assert_eq!(first.report.outcome, masc::report::Outcome::Landed);
+    // when the same daemon meets the autopilot again with its clock started
+    // again (it rebooted for the next flight) and the engine fails again,
+    let (bridge, _) = from_files(&sc, &root().join(SITL), &opts, &[]);
+    let second = fly(bridge, first.session);
+    // then it notices the reboot, takes over again and lands again.
+    let kinds: Vec<&str> = second.events.iter().map(|e| e.event).collect();
+    assert_eq!(
+        second.report.outcome,
+        masc::report::Outcome::Landed,
+        "{kinds:?}"
+    );
+    assert!(kinds.contains(&"vehicle_rebooted"), "{kinds:?}");
+    for k in ["engine_failure", "takeover", "landed"] {
+        assert!(kinds.contains(&k), "{k} missing: {kinds:?}");
+    }
+    // A reboot after a landing is not a hand-back.
+    assert!(!kinds.contains(&"handed_back"), "{kinds:?}");
+}
