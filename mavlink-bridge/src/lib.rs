@@ -38,6 +38,28 @@ pub fn profile_path(scenario: &Path, name: &str, aircraft_dir: Option<&Path>) ->
         })
 }
 
+/// Asks `child` to stop with SIGTERM (as systemd does) and waits up to
+/// `within` for it; `None` if it had to be killed.
+pub fn terminate(
+    child: &mut std::process::Child,
+    within: std::time::Duration,
+) -> Option<std::process::ExitStatus> {
+    let _ = std::process::Command::new("kill")
+        .arg("-TERM")
+        .arg(child.id().to_string())
+        .status();
+    let deadline = std::time::Instant::now() + within;
+    while std::time::Instant::now() < deadline {
+        if let Ok(Some(s)) = child.try_wait() {
+            return Some(s);
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    None
+}
+
 /// The Python that runs the JSBSim helper: `explicit`, else `$MASC_PYTHON`,
 /// else the repository's `.venv/bin/python` (scripts/test.sh makes it with
 /// jsbsim), else `python3`.

@@ -10,7 +10,7 @@
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitCode, Stdio};
+use std::process::{Command, ExitCode, Stdio};
 use std::time::{Duration, Instant};
 
 use clap::Parser;
@@ -74,21 +74,6 @@ fn free_udp_port() -> std::io::Result<u16> {
     Ok(std::net::UdpSocket::bind("127.0.0.1:0")?
         .local_addr()?
         .port())
-}
-
-fn stop(child: &mut Child) {
-    let _ = Command::new("kill")
-        .arg("-TERM")
-        .arg(child.id().to_string())
-        .status();
-    let deadline = Instant::now() + Duration::from_secs(10);
-    while Instant::now() < deadline {
-        if let Ok(Some(_)) = child.try_wait() {
-            return;
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    let _ = child.kill();
 }
 
 fn main() -> ExitCode {
@@ -192,7 +177,7 @@ fn run(a: &Args) -> Result<(), Box<dyn std::error::Error>> {
         flight += 1;
     }
     let peak_kb = proc_status_kb(pid, "VmHWM:");
-    stop(&mut masc);
+    mavlink_bridge::terminate(&mut masc, Duration::from_secs(10));
     let events = std::fs::read_to_string(&events_path)?;
     let mut counts = std::collections::BTreeMap::<String, usize>::new();
     for line in events.lines() {
