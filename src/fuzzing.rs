@@ -139,35 +139,21 @@ pub fn wire_bytes(data: &[u8]) -> Vec<u8> {
     out
 }
 
-/// Every number in the vehicle state is finite.
+/// Every number in the vehicle state is finite (checked field by field:
+/// serde would turn a NaN into a null, so the JSON cannot tell).
 pub fn check_state(state: &VehicleState) {
-    fn walk(v: &serde_json::Value, path: &str) {
-        match v {
-            // serde_json writes a non-finite f64 as null; the state has no
-            // optional number that is null for another reason inside a
-            // present sample, so a null under a sample is a NaN that got in.
-            serde_json::Value::Object(m) => {
-                for (k, x) in m {
-                    walk(x, &format!("{path}.{k}"));
-                }
-            }
-            serde_json::Value::Array(a) => {
-                for (k, x) in a.iter().enumerate() {
-                    walk(x, &format!("{path}[{k}]"));
-                }
-            }
-            serde_json::Value::Number(n) => {
-                assert!(n.as_f64().is_some_and(f64::is_finite), "{path} = {n}");
-            }
-            _ => {}
-        }
-    }
-    walk(&state.to_json(), "state");
     let finite = |v: &[f64], what: &str| assert!(v.iter().all(|x| x.is_finite()), "{what}: {v:?}");
+    finite(&[state.t_s.unwrap_or(0.0)], "clock");
     if let Some(p) = &state.position {
         let g = p.value.geodetic;
         finite(
-            &[g.lat_deg(), g.lon_deg(), g.alt_m, p.value.alt_rel_home_m],
+            &[
+                g.lat_deg(),
+                g.lon_deg(),
+                g.alt_m,
+                p.value.alt_rel_home_m,
+                p.t_s,
+            ],
             "position",
         );
         if let Some(n) = p.value.ned_m {
@@ -181,6 +167,29 @@ pub fn check_state(state: &VehicleState) {
     }
     if let Some(v) = &state.vel_ned_mps {
         finite(v.value.as_slice(), "velocity");
+    }
+    for (v, what) in [
+        (&state.airspeed_mps, "airspeed"),
+        (&state.groundspeed_mps, "groundspeed"),
+        (&state.climb_mps, "climb"),
+        (&state.battery_voltage_v, "battery"),
+    ] {
+        if let Some(v) = v {
+            finite(&[v.value, v.t_s], what);
+        }
+    }
+    if let Some(w) = &state.wind {
+        finite(w.value.vel_ned_mps.as_slice(), "wind");
+        finite(&[w.value.from_rad, w.value.speed_horizontal_mps], "wind");
+    }
+    if let Some(r) = &state.engine_rpm {
+        finite(&[r.value.rpm], "rpm");
+    }
+    if let Some(a) = &state.accel {
+        finite(a.value.accel_body_frd_mps2.as_slice(), "accel");
+    }
+    if let Some(t) = &state.throttle {
+        finite(&[t.value.frac], "throttle");
     }
 }
 

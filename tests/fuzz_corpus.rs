@@ -76,4 +76,11 @@ fn the_frame_seed_reaches_a_declared_failure_and_the_checks_can_fail() {
     ));
     let caught = std::panic::catch_unwind(|| masc::fuzzing::check_outgoing(&[bad]));
     assert!(caught.is_err(), "a NaN attitude target must fail the check");
+    let mut state = masc::telemetry::VehicleState::default();
+    state.airspeed_mps = Some(masc::telemetry::state::Stamped {
+        value: f64::NAN,
+        t_s: 1.0,
+    });
+    let caught = std::panic::catch_unwind(|| masc::fuzzing::check_state(&state));
+    assert!(caught.is_err(), "a NaN airspeed must fail the check");
 }
