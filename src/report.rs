@@ -61,7 +61,16 @@ pub fn judge_contact(
     profile: &AircraftProfile,
 ) -> (Outcome, Option<String>, Option<TouchdownReport>) {
     let p = nalgebra::Vector2::new(contact.north_m, contact.east_m);
-    let hit = runways.iter().find(|(_, r)| r.contains(p));
+    // A strip listed both ways is two runways on one rectangle: the one
+    // landed on is the one whose direction the aircraft flew.
+    let hit = runways
+        .iter()
+        .filter(|(_, r)| r.contains(p))
+        .min_by(|a, b| {
+            let ea = wrap_pi(contact.heading_rad - a.1.heading_rad).abs();
+            let eb = wrap_pi(contact.heading_rad - b.1.heading_rad).abs();
+            ea.total_cmp(&eb)
+        });
     // Report against the runway hit, or the nearest one when none was.
     let reference = hit.or_else(|| {
         runways.iter().min_by(|a, b| {

@@ -18,7 +18,7 @@ pub fn candidates(scenario: &Scenario) -> Vec<Candidate> {
     scenario
         .sites()
         .iter()
-        .map(|site| Candidate::from_site(site, &frame, Some(&frame)))
+        .flat_map(|site| Candidate::all_from_site(site, &frame, Some(&frame)))
         .collect()
 }
 

@@ -279,3 +279,77 @@ fn sim_draws_an_svg_with_every_site() {
         assert!(svg.contains(site), "{site} missing from the plot");
     }
 }
+
+/// paper-t1-trial1 with its site turned to face a strong tailwind, once as
+/// a one-way strip and once landable both ways.
+fn tailwind_case(reciprocal: bool) -> Scenario {
+    let text =
+        std::fs::read_to_string(common::root().join("params/scenarios/paper-t1-trial1.toml"))
+            .unwrap();
+    let dir = std::env::temp_dir().join(format!("masc-recip-{}-{reciprocal}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut sc: String = text
+        .lines()
+        .filter(|l| !l.starts_with("[weather]"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    sc = sc.replace("runway_heading_deg = 24.17", "runway_heading_deg = 204.17");
+    if reciprocal {
+        sc = sc.replace("[[site]]\n", "[[site]]\nreciprocal = true\n");
+    }
+    // 15 kt from the south-west: a tailwind landing toward 204°.
+    sc.push_str("\n[weather]\nwind_from_deg = 204.0\nwind_speed_kts = 15.0\n");
+    let f = dir.join("tailwind.toml");
+    std::fs::write(&f, sc).unwrap();
+    Scenario::load(&f).unwrap()
+}
+
+#[test]
+fn a_strip_landable_both_ways_is_landed_into_the_wind() {
+    // Given a strip pointed into a 15 kt tailwind,
+    let one_way = tailwind_case(false);
+    let both = tailwind_case(true);
+    let (setup, profile) = setup_for(&both);
+    // when it may also be landed the other way,
+    let (_, plan) = masc::sim::plan_scenario(&setup, &both);
+    let names: Vec<&str> = plan.evaluations.iter().map(|e| e.site.as_str()).collect();
+    assert_eq!(names, ["site1", "site1 (reverse)"]);
+    // then the planner weighs both and the flight lands the way it chose,
+    // judged against that direction's threshold.
+    let chosen = plan.chosen().expect("a feasible direction").site.clone();
+    assert_eq!(chosen, "site1 (reverse)", "into the wind");
+    let run = masc::sim::simulate(&setup, &both, &profile);
+    assert_eq!(run.report.outcome, Outcome::Landed, "{:?}", run.report);
+    assert_eq!(run.report.site.as_deref(), Some(chosen.as_str()));
+    let td = run.report.touchdown.unwrap();
+    assert!(td.heading_err_deg.abs() < 10.0, "{td:?}");
+    assert!((0.0..=600.0).contains(&td.along_m), "{td:?}");
+    // and the one-way strip has only its own direction.
+    let (_, plan) = masc::sim::plan_scenario(&setup, &one_way);
+    assert_eq!(plan.evaluations.len(), 1);
+    println!(
+        "one way: {:?}; both ways chose {chosen}, landed {:.0} m along",
+        plan.evaluations[0].reason, td.along_m
+    );
+}
+
+#[test]
+fn a_touchdown_beyond_the_usable_part_of_the_runway_is_not_a_landing() {
+    let sc = scenario("paper-t1-trial1.toml");
+    let (mut setup, _) = setup_for(&sc);
+    let (_, plan) = masc::sim::plan_scenario(&setup, &sc);
+    let along = plan.evaluations[0].touchdown.unwrap().along_m;
+    assert!(plan.evaluations[0].feasible);
+    // Given the same flight, when only a runway fraction short of its
+    // touchdown counts as usable, then it is judged too long.
+    setup.touchdown_max_frac = 0.9 * along / 1200.0;
+    let (_, plan) = masc::sim::plan_scenario(&setup, &sc);
+    assert!(
+        matches!(
+            plan.evaluations[0].infeasible,
+            Some(Infeasible::OvershootsRunway { .. })
+        ),
+        "{:?}",
+        plan.evaluations[0].reason
+    );
+}

@@ -96,12 +96,13 @@ pub fn random_scenario(index: usize, seed: u64, aircraft: &str) -> String {
          gust_increase_kts = {gust:.1}\nwind_shear_deg = {shear:.1}\nseed = {seed}\n"
     );
     for s in 0..n_sites {
-        // Sites scattered within 14 km of the origin, any runway heading.
+        // Sites scattered within 14 km of the origin, any runway heading;
+        // like real strips, each may be landed either way.
         let b = u(0.0, std::f64::consts::TAU);
         let d = u(0.0, 14_000.0);
         let _ = write!(
             text,
-            "\n[[site]]\nname = \"site{}\"\nnorth_m = {:.1}\neast_m = {:.1}\nrunway_heading_deg = {:.1}\nlength_m = {:.0}\nwidth_m = 30.0\n",
+            "\n[[site]]\nname = \"site{}\"\nnorth_m = {:.1}\neast_m = {:.1}\nrunway_heading_deg = {:.1}\nlength_m = {:.0}\nwidth_m = 30.0\nreciprocal = true\n",
             s + 1,
             d * b.cos(),
             d * b.sin(),
@@ -156,10 +157,10 @@ fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
         _ => None,
     };
     let site = run.report.site.clone();
-    let site_spec = scenario
-        .sites()
+    let site_spec = masc::sim::candidates(&scenario)
         .into_iter()
-        .find(|s| Some(&s.name) == site.as_ref());
+        .find(|c| Some(&c.name) == site.as_ref())
+        .map(|c| c.runway);
     let mut why_not = Vec::new();
     if run.report.outcome != Outcome::Landed {
         why_not.push(format!("{:?}", run.report.outcome));

@@ -211,10 +211,8 @@ impl Bridge {
         let runways = scenario
             .sites()
             .iter()
-            .map(|s| {
-                let c = Candidate::from_site(s, &frame, Some(&frame));
-                (c.name, c.runway)
-            })
+            .flat_map(|s| Candidate::all_from_site(s, &frame, Some(&frame)))
+            .map(|c| (c.name, c.runway))
             .collect();
         let report = RunReport {
             scenario: scenario.name.clone(),

@@ -41,7 +41,7 @@ impl GlideContext {
         let candidates = sites
             .sites
             .iter()
-            .map(|s| Candidate::from_site(s, &frame, file_frame.as_ref()))
+            .flat_map(|s| Candidate::all_from_site(s, &frame, file_frame.as_ref()))
             .collect();
         Some(Self {
             setup: Setup::engine_out(params, profile, origin.alt_m),

@@ -143,6 +143,7 @@ pub struct PlannerParams {
     pub step_s: f64,
     pub replan_period_s: f64,
     pub arrival_margin_min_m: f64,
+    pub touchdown_max_frac: f64,
     pub max_glide_time_s: f64,
     pub selection: SiteSelection,
     pub wind_samples: u32,
@@ -571,6 +572,13 @@ impl DaemonParams {
             "m",
             0.0,
             1000.0,
+        );
+        c.range(
+            "planner.touchdown_max_frac",
+            p.touchdown_max_frac,
+            "",
+            0.1,
+            1.0,
         );
         c.range(
             "planner.max_glide_time_s",

@@ -147,6 +147,9 @@ pub struct SiteSpec {
     /// Ranking penalty for this site (its risk), in seconds added to its
     /// landing time; optional, default 0.
     pub cost_s: Option<f64>,
+    /// The runway may also be landed the other way (from the far end,
+    /// heading + 180°): the planner weighs both; optional, default false.
+    pub reciprocal: Option<bool>,
 }
 
 /// Where a site's runway threshold is, in the form it was given.
@@ -168,6 +171,8 @@ pub struct Site {
     pub length_m: f64,
     pub width_m: f64,
     pub cost_s: f64,
+    /// Also a candidate landed the other way (see [`SiteSpec::reciprocal`]).
+    pub reciprocal: bool,
 }
 
 impl Site {
@@ -531,6 +536,7 @@ fn resolve_sites(
                 length_m,
                 width_m,
                 cost_s,
+                reciprocal: s.reciprocal.unwrap_or(false),
             });
         }
     }

@@ -233,6 +233,8 @@ pub enum Infeasible {
     LandsShort {
         by_m: f64,
     },
+    /// Touches down beyond the usable part of the runway
+    /// (`planner.touchdown_max_frac`), or past its end.
     OvershootsRunway {
         by_m: f64,
     },
@@ -267,7 +269,7 @@ impl std::fmt::Display for Infeasible {
         match self {
             Infeasible::LandsShort { by_m } => write!(f, "lands short by {by_m:.0} m"),
             Infeasible::OvershootsRunway { by_m } => {
-                write!(f, "overshoots the runway by {by_m:.0} m")
+                write!(f, "lands {by_m:.0} m too far along the runway")
             }
             Infeasible::CannotAlign { cross_m } => {
                 write!(f, "cannot align: {cross_m:+.0} m off the centreline")
@@ -316,9 +318,10 @@ pub fn judge(setup: &Setup, flight: &Flight, runway: &Runway) -> Option<Infeasib
     if td.along_m < 0.0 {
         return Some(Infeasible::LandsShort { by_m: -td.along_m });
     }
-    if td.along_m > runway.length_m {
+    let usable_m = setup.touchdown_max_frac * runway.length_m;
+    if td.along_m > usable_m {
         return Some(Infeasible::OvershootsRunway {
-            by_m: td.along_m - runway.length_m,
+            by_m: td.along_m - usable_m,
         });
     }
     if td.cross_m.abs() > runway.width_m / 2.0 {
@@ -370,6 +373,30 @@ impl Candidate {
             },
             cost_s: site.cost_s,
         }
+    }
+
+    /// The site as a candidate, and, for a site that may be landed the other
+    /// way, the same strip from its far end ("<name> (reverse)").
+    pub fn all_from_site(
+        site: &crate::params::Site,
+        frame: &crate::geo::LocalFrame,
+        file_frame: Option<&crate::geo::LocalFrame>,
+    ) -> Vec<Self> {
+        let forward = Self::from_site(site, frame, file_frame);
+        if !site.reciprocal {
+            return vec![forward];
+        }
+        let r = forward.runway;
+        let reverse = Self {
+            name: format!("{} (reverse)", forward.name),
+            runway: Runway {
+                threshold_ne_m: r.threshold_ne_m + r.length_m * r.dir(),
+                heading_rad: crate::units::wrap_2pi(r.heading_rad + std::f64::consts::PI),
+                ..r
+            },
+            cost_s: forward.cost_s,
+        };
+        vec![forward, reverse]
     }
 }
 
@@ -493,6 +520,10 @@ pub fn evaluate_from(
     let wind_success_frac = (setup.wind_samples > 1).then(|| {
         let mut sampler = setup.clone();
         sampler.step_s = setup.step_s * SAMPLE_STEP_FACTOR;
+        // In another wind the touchdown moves along: a sample counts if it
+        // lands anywhere on the runway; the usable part is the nominal
+        // flight's test.
+        sampler.touchdown_max_frac = 1.0;
         let ok = wind_samples(wind, setup.wind_samples)
             .filter(|w| {
                 if beyond_reach(setup, start, *w, &c.runway) {

@@ -19,6 +19,8 @@ pub struct Setup {
     pub step_s: f64,
     pub max_glide_time_s: f64,
     pub arrival_margin_min_m: f64,
+    /// A touchdown beyond this fraction of the runway is not a landing.
+    pub touchdown_max_frac: f64,
     pub selection: SiteSelection,
     pub wind_samples: u32,
     /// Track decimation for reports and plots, s.
@@ -81,6 +83,7 @@ impl Setup {
             step_s: p.planner.step_s,
             max_glide_time_s: p.planner.max_glide_time_s,
             arrival_margin_min_m: p.planner.arrival_margin_min_m,
+            touchdown_max_frac: p.planner.touchdown_max_frac,
             selection: p.planner.selection,
             wind_samples: p.planner.wind_samples,
             record_every_s: 1.0,
