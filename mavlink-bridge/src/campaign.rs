@@ -66,9 +66,6 @@ pub struct CaseResult {
     pub why_not: Option<String>,
 }
 
-/// Vehicle time at the bridge's scenario start (its boot offset).
-const BOOT_OFFSET_S: f64 = 120.0;
-
 /// A random scenario, as a scenario file's text (deterministic in `seed`).
 pub fn random_scenario(index: usize, seed: u64, aircraft: &str) -> String {
     let mut r = Rng::new(seed);
@@ -143,19 +140,15 @@ fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
             .is_some_and(|a| a.iter().any(|s| s["feasible"] == true))
     });
     let intended = run.intended_site();
-    let failure_vehicle_s = BOOT_OFFSET_S + scenario.failure.at_s;
+    let failure_vehicle_s = crate::BOOT_OFFSET_S + scenario.failure.at_s;
     let detection_s = run
         .events
         .iter()
         .find(|e| e.event == "engine_failure")
         .and_then(|e| e.t_s)
         .map(|t| t - failure_vehicle_s);
-    let predicted_s = sel.and_then(|e| e.detail["predicted_landing_time_s"].as_f64());
+    let (predicted_s, flown_s) = run.landing_times_s();
     let td = run.report.touchdown;
-    let flown_s = match (td, sel.and_then(|e| e.t_s)) {
-        (Some(td), Some(t_sel)) => Some(td.t_s + BOOT_OFFSET_S - t_sel),
-        _ => None,
-    };
     let site = run.report.site.clone();
     let site_spec = masc::sim::candidates(&scenario)
         .into_iter()

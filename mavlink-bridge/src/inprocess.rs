@@ -56,6 +56,20 @@ impl LoopRun {
         };
         from.as_str().map(str::to_string)
     }
+
+    /// The landing time the planner predicted when it chose a site at the
+    /// failure, and the time flown from that moment to the touchdown (the
+    /// bridge's truth), s.
+    pub fn landing_times_s(&self) -> (Option<f64>, Option<f64>) {
+        let sel = self.events.iter().find(|e| e.event == "site_selected");
+        let predicted = sel.and_then(|e| e.detail["predicted_landing_time_s"].as_f64());
+        let flown = match (self.report.touchdown, sel.and_then(|e| e.t_s)) {
+            // Event times are the face's clock, which runs BOOT_OFFSET_S ahead.
+            (Some(td), Some(t_sel)) => Some(td.t_s + crate::BOOT_OFFSET_S - t_sel),
+            _ => None,
+        };
+        (predicted, flown)
+    }
 }
 
 /// Hooks a test uses to perturb the link.

@@ -13,7 +13,7 @@ pub mod world;
 pub mod xplane;
 
 pub use face::{Face, FaceKind};
-pub use world::{Bridge, BridgeOptions, JsbsimTurbulence};
+pub use world::{Bridge, BridgeOptions, JsbsimTurbulence, BOOT_OFFSET_S};
 
 use std::path::{Path, PathBuf};
 
@@ -58,6 +58,27 @@ pub fn terminate(
     let _ = child.kill();
     let _ = child.wait();
     None
+}
+
+/// A UDP port on loopback that was free a moment ago.
+///
+/// # Errors
+/// No socket can be bound on loopback.
+pub fn free_udp_port() -> std::io::Result<u16> {
+    Ok(std::net::UdpSocket::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port())
+}
+
+/// A `kB` line of `/proc/<pid>/status` (`"VmRSS:"`, `"VmHWM:"`); 0 when
+/// the process or the line is not there.
+pub fn proc_status_kb(pid: u32, key: &str) -> u64 {
+    std::fs::read_to_string(format!("/proc/{pid}/status"))
+        .unwrap_or_default()
+        .lines()
+        .find_map(|l| l.strip_prefix(key))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+        .unwrap_or(0)
 }
 
 /// The Python that runs the JSBSim helper: `explicit`, else `$MASC_PYTHON`,

@@ -61,6 +61,10 @@ impl Default for BridgeOptions {
     }
 }
 
+/// The face's clock (`time_boot_ms`) reads this much when the scenario's
+/// clock starts: the autopilot booted before the flight.
+pub const BOOT_OFFSET_S: f64 = 120.0;
+
 /// Noise standard deviations when enabled.
 const NOISE_ATTITUDE_RAD: f64 = 0.003;
 const NOISE_POSITION_M: f64 = 0.3;
@@ -189,7 +193,7 @@ impl Bridge {
             pitch_max_rad: 25f64.to_radians(),
             cruise_throttle_frac: profile.engine.cruise_throttle_frac,
             cruise_airspeed_mps: i.airspeed_mps,
-            boot_offset_s: 120.0,
+            boot_offset_s: BOOT_OFFSET_S,
             refuse_guided: opts.refuse_guided,
             ack_without_switch: opts.ack_without_switch,
             rc5_high_at_s: opts.rc5_high_at_s,

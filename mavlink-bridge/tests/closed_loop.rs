@@ -1,17 +1,15 @@
 //! Closed loop in one process: the daemon's session against the bridge's
 //! autopilot face and built-in plant, real MAVLink frames both ways.
 
-use std::path::{Path, PathBuf};
-
 use masc::link::MavMessage;
 use masc::params::{AircraftProfile, Scenario};
 use mavlink::dialects::ardupilotmega::{MavCmd, MavSeverity};
 use mavlink_bridge::inprocess::{fly, fly_with, from_files, LinkFault, LoopRun};
 use mavlink_bridge::{BridgeOptions, FaceKind};
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
+mod common;
+
+use common::root;
 
 fn run(scenario: &str, params: &str, face: FaceKind, overrides: &[(&str, &str)]) -> LoopRun {
     run_with(
@@ -522,22 +520,11 @@ fn when_the_wind_turns_the_daemon_switches_site_and_lands() {
 
 #[test]
 fn the_paper_scenarios_land_through_the_arduplane_face_within_the_criteria() {
-    let dir = root().join("params/scenarios");
-    let mut files: Vec<_> = std::fs::read_dir(&dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| {
-            p.file_name()
-                .unwrap()
-                .to_string_lossy()
-                .starts_with("paper-t")
-        })
-        .collect();
-    files.sort();
+    let files = common::paper_scenarios();
     assert_eq!(files.len(), 11);
     let profile = AircraftProfile::load(&root().join("params/aircraft/cessna172.toml")).unwrap();
     let stall = profile.engine_out.stall_speed_mps;
-    println!("scenario | site | along m | cross m | heading ° | sink m/s | min V/stall | max bank ° | predicted s | flown s | error %");
+    println!("{}", common::PAPER_TABLE_HEADER);
     for f in files {
         let rel = f
             .strip_prefix(root())
@@ -546,32 +533,14 @@ fn the_paper_scenarios_land_through_the_arduplane_face_within_the_criteria() {
             .to_string();
         let sc = Scenario::load(&f).unwrap();
         let r = run(&rel, "params/masc.toml", FaceKind::ArduPlane, &[]);
-        let sel = event(&r, "site_selected").unwrap();
         let intended = r.intended_site();
         // Failure to touchdown: predicted at the failure against flown.
-        let failure_vehicle_t = sel.t_s.unwrap();
-        let predicted_s = sel.detail["predicted_landing_time_s"].as_f64().unwrap();
         let td = r.report.touchdown.expect("touched down");
-        let flown_s = td.t_s + 120.0 - failure_vehicle_t;
-        let err_pct = 100.0 * (flown_s - predicted_s) / predicted_s;
+        let err_pct = common::paper_table_row(&sc.name, &r, stall).expect("a prediction");
         let site = sc
             .sites()
             .into_iter()
             .find(|s| Some(&s.name) == r.report.site.as_ref());
-        println!(
-            "{} | {:?} | {:.0} | {:+.1} | {:+.1} | {:.2} | {:.2} | {:.1} | {:.0} | {:.0} | {:+.1}",
-            sc.name,
-            r.report.site,
-            td.along_m,
-            td.cross_m,
-            td.heading_err_deg,
-            td.sink_mps,
-            r.report.min_airspeed_mps / stall,
-            r.report.max_bank_deg,
-            predicted_s,
-            flown_s,
-            err_pct
-        );
         assert_eq!(
             r.report.outcome,
             masc::report::Outcome::Landed,

@@ -5,7 +5,6 @@
 //! data. The UDP-only cases (forged source address, flood) are in udp.rs.
 
 use std::collections::VecDeque;
-use std::path::{Path, PathBuf};
 
 use masc::fuzzing::checksummed_frame;
 use masc::link::{ComponentAddr, ComponentId, FrameEncoder, MavMessage, SystemId};
@@ -13,9 +12,9 @@ use mavlink::dialects::ardupilotmega as m;
 use mavlink_bridge::inprocess::{fly_with, from_files, LinkFault, LoopRun};
 use mavlink_bridge::{BridgeOptions, FaceKind};
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
+mod common;
+
+use common::root;
 
 /// Windows of bridge time (s) in which each kind of trouble is sent.
 const GLITCH: (f64, f64) = (20.0, 20.25);
@@ -238,14 +237,15 @@ fn a_glide_under_hostile_input_lands_and_nothing_is_built_on_bad_data() {
     // Two seconds of NaN attitude: commanding stopped once the last good
     // attitude was stale, and resumed after.
     let stale_s = r.session.params().telemetry.stale_after_s;
-    let quiet = sent_targets(&r)
+    let targets = sent_targets(&r);
+    let quiet = targets
         .iter()
         .filter(|(t, _)| *t > NAN_LONG.0 + stale_s + 0.1 && *t < NAN_LONG.1)
         .count();
     assert_eq!(quiet, 0, "targets sent on stale attitude");
     assert!(kinds.contains(&"commanding_suspended"), "{kinds:?}");
     assert!(kinds.contains(&"commanding_resumed"), "{kinds:?}");
-    assert!(sent_targets(&r).iter().any(|(t, _)| *t > NAN_LONG.1 + 1.0));
+    assert!(targets.iter().any(|(t, _)| *t > NAN_LONG.1 + 1.0));
 
     // Every command sent is well formed, and no bank the daemon asked for
     // comes from the forged 69° attitude or the glitch.
@@ -257,7 +257,7 @@ fn a_glide_under_hostile_input_lands_and_nothing_is_built_on_bad_data() {
         r.sent.iter().map(|(_, m)| enc.encode(m)).collect()
     };
     masc::fuzzing::check_outgoing(&frames);
-    let max_bank_deg = sent_targets(&r)
+    let max_bank_deg = targets
         .iter()
         .map(|(_, q)| {
             let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(

@@ -2,16 +2,14 @@
 //! JSBSim's c172p, driven by hand (no daemon). Needs Python with the jsbsim
 //! package (scripts/test.sh puts it in .venv).
 
-use std::path::{Path, PathBuf};
-
 use masc::link::commands::{attitude_target, set_guided_mode};
 use masc::link::{ComponentAddr, ComponentId, Flavour, MavMessage, SystemId};
 use masc::params::{AircraftProfile, Scenario};
 use mavlink_bridge::{Bridge, BridgeOptions, JsbsimTurbulence};
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
+mod common;
+
+use common::root;
 
 fn bridge(scenario: &str) -> Bridge {
     bridge_in(scenario, JsbsimTurbulence::default())
@@ -171,21 +169,11 @@ fn jsbsim_closed_loop_paper_trial1_lands_on_site1() {
 /// The paper's Tables 1 and 2 on JSBSim, with the validation criteria.
 #[test]
 fn jsbsim_paper_scenarios_land_within_the_criteria() {
-    let mut files: Vec<_> = std::fs::read_dir(root().join("params/scenarios"))
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| {
-            p.file_name()
-                .unwrap()
-                .to_string_lossy()
-                .starts_with("paper-t")
-        })
-        .collect();
-    files.sort();
+    let files = common::paper_scenarios();
     assert_eq!(files.len(), 11);
     let profile = AircraftProfile::load(&root().join("params/aircraft/cessna172.toml")).unwrap();
     let stall = profile.engine_out.stall_speed_mps;
-    println!("scenario | site | along m | cross m | heading ° | sink m/s | min V/stall | max bank ° | predicted s | flown s | error %");
+    println!("{}", common::PAPER_TABLE_HEADER);
     let mut failures = Vec::new();
     for f in files {
         let rel = f
@@ -199,33 +187,12 @@ fn jsbsim_paper_scenarios_land_within_the_criteria() {
         // and 3 land 123 m and 59 m short of the runway (measured): the
         // planner keeps no turbulence margin yet (the validation issue).
         let r = fly_jsbsim_with(&rel, &[], JsbsimTurbulence::Masc);
-        let sel = r
-            .events
-            .iter()
-            .find(|e| e.event == "site_selected")
-            .unwrap();
         let intended = r.intended_site();
-        let predicted_s = sel.detail["predicted_landing_time_s"].as_f64().unwrap();
         let Some(td) = r.report.touchdown else {
             failures.push(format!("{}: no touchdown", sc.name));
             continue;
         };
-        let flown_s = td.t_s + 120.0 - sel.t_s.unwrap();
-        let err_pct = 100.0 * (flown_s - predicted_s) / predicted_s;
-        println!(
-            "{} | {:?} | {:.0} | {:+.1} | {:+.1} | {:.2} | {:.2} | {:.1} | {:.0} | {:.0} | {:+.1}",
-            sc.name,
-            r.report.site,
-            td.along_m,
-            td.cross_m,
-            td.heading_err_deg,
-            td.sink_mps,
-            r.report.min_airspeed_mps / stall,
-            r.report.max_bank_deg,
-            predicted_s,
-            flown_s,
-            err_pct
-        );
+        let err_pct = common::paper_table_row(&sc.name, &r, stall).expect("a prediction");
         let site = sc
             .sites()
             .into_iter()

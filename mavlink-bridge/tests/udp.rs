@@ -7,9 +7,9 @@ use std::time::Duration;
 
 use serde_json::Value;
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
+mod common;
+
+use common::root;
 
 /// `masc`, built beside this test's binary by `cargo test --workspace`.
 fn masc_bin() -> PathBuf {
@@ -22,14 +22,6 @@ fn masc_bin() -> PathBuf {
         bin.display()
     );
     bin
-}
-
-fn free_udp_port() -> u16 {
-    std::net::UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
 }
 
 fn terminate(child: &mut Child) -> std::process::ExitStatus {
@@ -75,7 +67,7 @@ fn fly_sim_with(
     let report = dir.join("report.json");
     let _ = std::fs::remove_file(&events);
     let _ = std::fs::remove_file(&report);
-    let port = free_udp_port();
+    let port = mavlink_bridge::free_udp_port().unwrap();
     let scenario = root().join(scenario);
     let mut masc = Command::new(masc_bin())
         .args(["run", "--params"])
@@ -113,7 +105,7 @@ fn fly_sim_with(
     if let Some(h) = intruding {
         h.join().unwrap();
     }
-    let masc_peak_rss_kb = peak_rss_kb(masc.id());
+    let masc_peak_rss_kb = mavlink_bridge::proc_status_kb(masc.id(), "VmHWM:");
     let status = terminate(&mut masc);
     let bridge_stderr = String::from_utf8_lossy(&bridge.stderr).to_string();
     assert!(bridge.status.success(), "bridge failed:\n{bridge_stderr}");
@@ -134,15 +126,6 @@ fn fly_sim_with(
         snapshot,
         masc_peak_rss_kb,
     }
-}
-
-fn peak_rss_kb(pid: u32) -> u64 {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
-    status
-        .lines()
-        .find_map(|l| l.strip_prefix("VmHWM:"))
-        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
-        .unwrap_or(0)
 }
 
 fn kinds(f: &Flown) -> Vec<String> {

@@ -3,7 +3,6 @@
 
 use std::collections::HashMap;
 use std::net::UdpSocket;
-use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use masc::model::weather::WindSample;
@@ -11,9 +10,9 @@ use masc::params::{AircraftProfile, Scenario};
 use mavlink_bridge::plant::{Demand, PitchDemand, Plant};
 use mavlink_bridge::xplane::{Xplane, SUBSCRIBED, WRITTEN};
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
+mod common;
+
+use common::root;
 
 /// name → (type, writable)
 fn catalogue() -> HashMap<String, (String, bool)> {

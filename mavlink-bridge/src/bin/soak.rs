@@ -57,23 +57,8 @@ struct Sample {
     fds: usize,
 }
 
-fn proc_status_kb(pid: u32, key: &str) -> u64 {
-    std::fs::read_to_string(format!("/proc/{pid}/status"))
-        .unwrap_or_default()
-        .lines()
-        .find_map(|l| l.strip_prefix(key))
-        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
-        .unwrap_or(0)
-}
-
 fn open_fds(pid: u32) -> usize {
     std::fs::read_dir(format!("/proc/{pid}/fd")).map_or(0, |d| d.count())
-}
-
-fn free_udp_port() -> std::io::Result<u16> {
-    Ok(std::net::UdpSocket::bind("127.0.0.1:0")?
-        .local_addr()?
-        .port())
 }
 
 fn main() -> ExitCode {
@@ -92,7 +77,7 @@ fn run(a: &Args) -> Result<(), Box<dyn std::error::Error>> {
     let masc_bin = a.masc.clone().unwrap_or_else(|| bin_dir.join("masc"));
     let bridge_bin = bin_dir.join("mavlink-bridge");
     std::fs::create_dir_all(&a.out)?;
-    let port = free_udp_port()?;
+    let port = mavlink_bridge::free_udp_port()?;
     let events_path = a.out.join("events.jsonl");
     let _ = std::fs::remove_file(&events_path);
     let mut masc = Command::new(&masc_bin)
@@ -112,7 +97,7 @@ fn run(a: &Args) -> Result<(), Box<dyn std::error::Error>> {
     let pid = masc.id();
     std::thread::sleep(Duration::from_millis(500));
     let start = Instant::now();
-    let first = (proc_status_kb(pid, "VmRSS:"), open_fds(pid));
+    let first = (mavlink_bridge::proc_status_kb(pid, "VmRSS:"), open_fds(pid));
     let mut samples = Vec::new();
     let mut sim_total_s = 0.0;
     let target_s = a.hours * 3600.0;
@@ -160,7 +145,7 @@ fn run(a: &Args) -> Result<(), Box<dyn std::error::Error>> {
                 .unwrap_or_default(),
             outcome: report["outcome"].as_str().unwrap_or("?").to_string(),
             sim_s,
-            rss_kb: proc_status_kb(pid, "VmRSS:"),
+            rss_kb: mavlink_bridge::proc_status_kb(pid, "VmRSS:"),
             fds: open_fds(pid),
         };
         println!(
@@ -176,7 +161,7 @@ fn run(a: &Args) -> Result<(), Box<dyn std::error::Error>> {
         samples.push(s);
         flight += 1;
     }
-    let peak_kb = proc_status_kb(pid, "VmHWM:");
+    let peak_kb = mavlink_bridge::proc_status_kb(pid, "VmHWM:");
     mavlink_bridge::terminate(&mut masc, Duration::from_secs(10));
     let events = std::fs::read_to_string(&events_path)?;
     let mut counts = std::collections::BTreeMap::<String, usize>::new();
