@@ -104,7 +104,7 @@ pub struct TelemetryDecoder {
     position_jump_max_m: f64,
     /// The last position was refused as a jump (so the next believed one
     /// after it is reported).
-    in_jump: Option<f64>,
+    in_jump: bool,
     /// Consecutive samples far behind the clock (see [`Self::clock`]).
     reboot_evidence: u32,
     throttle_channel: u8,
@@ -146,7 +146,7 @@ impl TelemetryDecoder {
             configured_origin,
             stale_after_s: t.stale_after_s,
             position_jump_max_m: t.position_jump_max_m,
-            in_jump: None,
+            in_jump: false,
             reboot_evidence: 0,
             throttle_channel: t.throttle_servo_channel,
             throttle_pwm_min_us: t.throttle_pwm_min_us,
@@ -256,22 +256,22 @@ impl TelemetryDecoder {
         if (0.0..=self.stale_after_s).contains(&dt_s) {
             let allowed_m = self.position_jump_max_m + 0.5 * JUMP_ACCEL_MPS2 * dt_s * dt_s;
             if jump_m > allowed_m {
-                if self.in_jump.is_none() {
+                if !self.in_jump {
                     self.events.push(TelemetryEvent::PositionJump {
                         jump_m,
                         believed: false,
                     });
                 }
-                self.in_jump = Some(jump_m);
+                self.in_jump = true;
                 return Err(Reject::Jump);
             }
-        } else if self.in_jump.is_some() {
+        } else if self.in_jump {
             self.events.push(TelemetryEvent::PositionJump {
                 jump_m,
                 believed: true,
             });
         }
-        self.in_jump = None;
+        self.in_jump = false;
         Ok(())
     }
 
