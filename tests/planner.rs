@@ -196,7 +196,10 @@ fn wind_samples_at_their_coarser_step_agree_with_the_planner_step() {
         "paper-t2-weather1.toml",
     ] {
         let sc = scenario(name);
-        let (setup, _) = setup_for(&sc);
+        let (mut setup, _) = setup_for(&sc);
+        // Wind samples count a touchdown anywhere on the runway (as
+        // evaluate does); the usable part is the nominal flight's test.
+        setup.touchdown_max_frac = 1.0;
         let mut sampler = setup.clone();
         sampler.step_s *= masc::planner::SAMPLE_STEP_FACTOR;
         let weather = masc::model::weather::WindField::new(
@@ -352,4 +355,57 @@ fn a_touchdown_beyond_the_usable_part_of_the_runway_is_not_a_landing() {
         "{:?}",
         plan.evaluations[0].reason
     );
+}
+
+#[test]
+fn the_downwind_trim_puts_the_touchdown_at_the_aimed_point() {
+    // Given trial 1's start and site, and a pattern placed in calm air but
+    // flown in a 7 m/s wind along the runway or against it (the estimate of
+    // the moment was wrong when the slopes were computed),
+    let sc = scenario("paper-t1-trial1.toml");
+    let (setup, _) = setup_for(&sc);
+    let start = masc::sim::state_at_failure(&sc, &masc::model::weather::WindField::calm());
+    let runway = masc::sim::candidates(&sc)[0].runway;
+    let along_wind = [
+        7.0 * runway.heading_rad.cos(),
+        7.0 * runway.heading_rad.sin(),
+    ];
+    let target_m = setup.guidance.touchdown_frac * runway.length_m;
+    for wind in [along_wind, [-along_wind[0], -along_wind[1]]] {
+        let placed = masc::planner::Pattern::fresh(&setup, &start, runway, [0.0, 0.0]);
+        let untrimmed = masc::planner::fly_pattern(
+            &setup,
+            &start,
+            placed.clone(),
+            &mut |_| wind,
+            &mut |_, _, _| masc::model::weather::WindSample {
+                ne_mps: wind,
+                up_mps: 0.0,
+            },
+            start.t_s + 1800.0,
+            f64::INFINITY,
+        );
+        // when the planner trims the downwind leg from its fast-time flight,
+        let (trimmed_pattern, trimmed) =
+            masc::planner::trimmed_flight(&setup, &start, placed, wind);
+        let miss = |f: &masc::planner::Flight| f.touchdown.unwrap().along_m - target_m;
+        println!(
+            "wind {wind:.1?}: untrimmed {:+.0} m, trimmed {:+.0} m (trim {:+.0} m)",
+            miss(&untrimmed),
+            miss(&trimmed),
+            trimmed_pattern.guidance.downwind_trim_m()
+        );
+        assert!(miss(&untrimmed).abs() > 60.0, "the wind does move it");
+        if miss(&untrimmed) > 0.0 {
+            // then a long touchdown comes to the aimed point (the surplus is
+            // flown off on a longer downwind leg),
+            assert!(miss(&trimmed).abs() < 60.0);
+        } else {
+            // and a short one is not hidden by cutting the pattern shorter:
+            // the planner reports it (a wind that keeps changing would eat
+            // the corner cut; closed_loop's wind-turns test crashed so).
+            assert_eq!(trimmed_pattern.guidance.downwind_trim_m(), 0.0);
+            assert_eq!(miss(&trimmed), miss(&untrimmed));
+        }
+    }
 }

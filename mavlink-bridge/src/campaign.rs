@@ -36,6 +36,9 @@ pub struct CampaignArgs {
     pub backend: Backend,
     pub params: PathBuf,
     pub out_dir: PathBuf,
+    /// Fly only these case indices (empty: all `n`), to re-fly the failures
+    /// a summary lists without flying the rest.
+    pub only: Vec<usize>,
 }
 
 /// One flown scenario.
@@ -132,6 +135,16 @@ fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
         }
     };
     let run = inprocess::fly(bridge, session);
+    let events_dir = args.out_dir.join("events");
+    std::fs::create_dir_all(&events_dir).map_err(|e| e.to_string())?;
+    let events: String = run
+        .events
+        .iter()
+        .filter_map(|e| serde_json::to_string(e).ok())
+        .map(|line| line + "\n")
+        .collect();
+    let events_file = events_dir.join(format!("campaign-{index:03}.jsonl"));
+    std::fs::write(&events_file, events).map_err(|e| e.to_string())?;
     let sel = run.events.iter().find(|e| e.event == "site_selected");
     let chosen_feasible = sel.is_some_and(|e| e.detail["feasible"] == true);
     let any_feasible = sel.is_some_and(|e| {
@@ -232,8 +245,14 @@ pub fn run(args: &CampaignArgs) -> Result<Vec<CaseResult>, String> {
     let done = AtomicUsize::new(0);
     let ok = AtomicUsize::new(0);
     let t0 = std::time::Instant::now();
-    let mut results: Vec<CaseResult> = (0..args.n)
-        .into_par_iter()
+    let cases: Vec<usize> = if args.only.is_empty() {
+        (0..args.n).collect()
+    } else {
+        args.only.clone()
+    };
+    let mut results: Vec<CaseResult> = cases
+        .par_iter()
+        .copied()
         .map(|i| {
             let r = fly_case(args, i);
             let d = done.fetch_add(1, Ordering::Relaxed) + 1;
@@ -242,7 +261,7 @@ pub fn run(args: &CampaignArgs) -> Result<Vec<CaseResult>, String> {
             }
             eprintln!(
                 "[{d}/{}] case {i}: {}  ({} successes, {:.0} s)",
-                args.n,
+                cases.len(),
                 match &r {
                     Ok(c) if c.success => "ok".to_string(),
                     Ok(c) => c.why_not.clone().unwrap_or_default(),
@@ -364,7 +383,11 @@ fn summary(args: &CampaignArgs, r: &[CaseResult], wall_s: f64) -> String {
     let _ = writeln!(s, "Plots: `touchdowns.svg` (along/across the runway), `prediction.svg` (error distribution).\n");
     let mut worst: Vec<&CaseResult> = r.iter().filter(|c| !c.success).collect();
     worst.sort_by(|a, b| a.any_feasible.cmp(&b.any_feasible).reverse());
-    let _ = writeln!(s, "## Failed cases (re-fly with the scenario file)\n\n| case | seed | feasible at failure | outcome | why | file |\n|---|---|---|---|---|---|");
+    let sim = match &args.backend {
+        Backend::Builtin => "builtin",
+        Backend::Jsbsim { .. } => "jsbsim",
+    };
+    let _ = writeln!(s, "## Failed cases\n\nRe-fly one with `masc-campaign --seed {} --sim {sim} --case N` (the same draw; every case's events are in `events/campaign-NNN.jsonl`), or fly its scenario file with `mavlink-bridge` and `masc run`.\n\n| case | seed | feasible at failure | outcome | why | file |\n|---|---|---|---|---|---|", args.seed);
     for c in worst.iter().take(20) {
         let _ = writeln!(
             s,

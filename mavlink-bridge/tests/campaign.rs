@@ -17,6 +17,7 @@ fn a_seeded_campaign_flies_summarises_and_plots() {
         backend: Backend::Builtin,
         params: root.join("params/masc.toml"),
         out_dir: out.clone(),
+        only: Vec::new(),
     };
     let r = campaign::run(&args).expect("campaign");
     assert_eq!(r.len(), 8);

@@ -218,12 +218,16 @@ fn jsbsim_paper_scenarios_land_within_the_criteria() {
     assert!(failures.is_empty(), "{failures:#?}");
 }
 
+/// (site, predicted landing time if feasible, flown time if landed), s.
+type SiteTimes = (&'static str, Option<f64>, Option<f64>);
+
 /// Feasibility truth: each site of the paper's Table 3 flown in turn (pinned)
 /// on JSBSim, against the planner's verdict at the failure.
 #[test]
 fn jsbsim_feasibility_truth_on_the_papers_four_sites() {
     let scenario = "params/scenarios/paper-t3-sites.toml";
     let mut matrix = [[0u32; 2]; 2]; // [predicted feasible?][landed?]
+    let mut times: Vec<SiteTimes> = Vec::new();
     for site in ["site1", "site2", "site3", "site4"] {
         let r = fly_jsbsim_with(
             scenario,
@@ -246,13 +250,22 @@ fn jsbsim_feasibility_truth_on_the_papers_four_sites() {
         let landed = r.report.outcome == masc::report::Outcome::Landed
             && r.report.site.as_deref() == Some(site);
         let td = r.report.touchdown;
+        let (predicted_s, flown_s) = r.landing_times_s();
         println!(
-            "{site}: predicted feasible {predicted}, landed {landed} ({:?} {:?} along {:?})",
+            "{site}: predicted feasible {predicted}, landed {landed} ({:?} {:?} along {:?}); \
+             landing time predicted {:?} s, flown {:?} s",
             r.report.outcome,
             r.report.site,
-            td.map(|t| t.along_m as i64)
+            td.map(|t| t.along_m as i64),
+            predicted_s.map(|t| t.round()),
+            flown_s.map(|t| t.round()),
         );
         matrix[usize::from(!predicted)][usize::from(!landed)] += 1;
+        times.push((
+            site,
+            predicted_s.filter(|_| predicted),
+            flown_s.filter(|_| landed),
+        ));
     }
     println!(
         "predicted feasible: landed {} / not {}; predicted infeasible: landed {} / not {}",
@@ -261,6 +274,30 @@ fn jsbsim_feasibility_truth_on_the_papers_four_sites() {
     // Given the planner's verdicts, then what JSBSim flies agrees: no site
     // called feasible fails, none called infeasible lands.
     assert_eq!(matrix[0][1] + matrix[1][0], 0, "{matrix:?}");
+    // The paper's rule is the shortest landing time. Then the site the
+    // planner ranks first is the one JSBSim's c172p lands on soonest (the
+    // paper's own model ranked site 1 first; measured here, site 2's spiral
+    // down lands sooner, as the planner says), and each landing time
+    // predicted is within 5 % of the time flown.
+    let first = |k: fn(&SiteTimes) -> Option<f64>| {
+        times
+            .iter()
+            .filter_map(|t| k(t).map(|v| (t.0, v)))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|t| t.0)
+    };
+    let ranked = first(|t| t.1);
+    let soonest = first(|t| t.2);
+    println!("planner ranks first {ranked:?}; JSBSim lands soonest on {soonest:?}");
+    assert_eq!(ranked, soonest, "{times:?}");
+    for (site, predicted, flown) in &times {
+        if let (Some(p), Some(f)) = (predicted, flown) {
+            assert!(
+                (p - f).abs() <= 0.05 * f,
+                "{site}: predicted {p} s, flown {f} s"
+            );
+        }
+    }
 }
 
 fn bridge_from(sc: Scenario) -> Bridge {

@@ -105,6 +105,57 @@ impl GlideContext {
     }
 }
 
+/// A running mean of the wind estimate in vehicle time (first-order,
+/// time constant `tau_s`). The planner wants the wind of the minutes ahead;
+/// in turbulence the estimate of the moment swings by metres per second
+/// from one re-plan to the next, and so did every prediction made from it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WindMean {
+    tau_s: f64,
+    mean_ne_mps: Option<[f64; 2]>,
+    last_t_s: f64,
+}
+
+impl WindMean {
+    pub fn new(tau_s: f64) -> Self {
+        Self {
+            tau_s: tau_s.max(0.0),
+            mean_ne_mps: None,
+            last_t_s: f64::NEG_INFINITY,
+        }
+    }
+
+    /// Takes a sample stamped `t_s`; repeated or older stamps are ignored,
+    /// and a clock far behind (a reboot) starts the mean again.
+    pub fn update(&mut self, wind_ne_mps: [f64; 2], t_s: f64) {
+        if !(wind_ne_mps[0].is_finite() && wind_ne_mps[1].is_finite() && t_s.is_finite()) {
+            return;
+        }
+        if t_s < self.last_t_s - 10.0 {
+            self.mean_ne_mps = None;
+        } else if t_s <= self.last_t_s {
+            return;
+        }
+        let dt_s = t_s - self.last_t_s;
+        self.last_t_s = t_s;
+        self.mean_ne_mps = Some(match self.mean_ne_mps {
+            Some(m) if self.tau_s > 0.0 => {
+                let a = 1.0 - (-dt_s / self.tau_s).exp();
+                [
+                    m[0] + a * (wind_ne_mps[0] - m[0]),
+                    m[1] + a * (wind_ne_mps[1] - m[1]),
+                ]
+            }
+            _ => wind_ne_mps,
+        });
+    }
+
+    /// The mean so far, or `None` before the first sample.
+    pub fn mean_ne_mps(&self) -> Option<[f64; 2]> {
+        self.mean_ne_mps
+    }
+}
+
 /// Why a plan was asked for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -152,5 +203,47 @@ impl PlanJob {
             reason: self.reason,
             id: self.id,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::WindMean;
+
+    #[test]
+    fn the_wind_mean_follows_slowly_and_ignores_what_is_not_news() {
+        // Given a steady 5 m/s from the north for a minute at 5 Hz,
+        let mut m = WindMean::new(20.0);
+        assert_eq!(m.mean_ne_mps(), None);
+        let mut t = 100.0;
+        for _ in 0..300 {
+            m.update([-5.0, 0.0], t);
+            t += 0.2;
+        }
+        assert!((m.mean_ne_mps().unwrap()[0] + 5.0).abs() < 1e-9);
+        // when a 1 s gust of 10 m/s more arrives, then the mean moves by the
+        // first-order share 1 − e^(−1/20) ≈ 4.9 % of it,
+        for _ in 0..5 {
+            m.update([-15.0, 0.0], t);
+            t += 0.2;
+        }
+        let moved = -5.0 - m.mean_ne_mps().unwrap()[0];
+        assert!(
+            (moved - 10.0 * (1.0 - (-1.0_f64 / 20.0).exp())).abs() < 0.05,
+            "{moved}"
+        );
+        // a repeated or older stamp and a NaN change nothing,
+        let before = m.mean_ne_mps();
+        m.update([30.0, 30.0], t - 0.2);
+        m.update([f64::NAN, 0.0], t + 1.0);
+        assert_eq!(m.mean_ne_mps(), before);
+        // and a clock far behind (the autopilot rebooted) starts afresh.
+        m.update([2.0, 1.0], 3.0);
+        assert_eq!(m.mean_ne_mps(), Some([2.0, 1.0]));
+        // A time constant of zero is the latest estimate.
+        let mut latest = WindMean::new(0.0);
+        latest.update([1.0, 0.0], 1.0);
+        latest.update([4.0, 2.0], 1.2);
+        assert_eq!(latest.mean_ne_mps(), Some([4.0, 2.0]));
     }
 }

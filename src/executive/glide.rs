@@ -56,6 +56,11 @@ impl LiveGlide {
         self.guidance.phase()
     }
 
+    /// Takes over the planner's downwind trim for this pattern.
+    pub fn set_downwind_trim(&mut self, trim_m: f64) {
+        self.guidance.set_downwind_trim(trim_m);
+    }
+
     pub fn margin_m(&self) -> Option<f64> {
         self.guidance.margin_m()
     }

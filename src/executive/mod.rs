@@ -37,7 +37,7 @@ use crate::planner::SiteEvaluation;
 use crate::telemetry::state::LandedState;
 use crate::telemetry::VehicleState;
 use crate::units::G_MPS2;
-pub use context::{GlideContext, PlanJob, PlanReason, PlanResult};
+pub use context::{GlideContext, PlanJob, PlanReason, PlanResult, WindMean};
 pub use glide::LiveGlide;
 use ground::GroundLink;
 
@@ -191,6 +191,8 @@ pub struct Executive {
     authority: Authority,
     context: Option<Arc<GlideContext>>,
     glide: Option<LiveGlide>,
+    /// The autopilot's wind estimate, averaged: what plans and guidance use.
+    wind_mean: WindMean,
     /// custom_mode of the latest HEARTBEAT.
     mode: Option<u32>,
     mode_name: String,
@@ -242,6 +244,7 @@ impl Executive {
             setpoint_period_s: 1.0 / params.control.setpoint_rate_hz,
             replan_period_s: params.planner.replan_period_s,
             on_recovery: params.monitor.on_recovery,
+            wind_mean: WindMean::new(params.planner.wind_mean_time_constant_s),
             ground: GroundLink::new(params.executive.statustext_interval_s),
             flavour,
             autopilot,
@@ -396,6 +399,22 @@ impl Executive {
         }
     }
 
+    fn observe_wind(&mut self, state: &VehicleState) {
+        if let Some(w) = &state.wind {
+            let v = w.value.vel_ned_mps;
+            self.wind_mean.update([v.x, v.y], w.t_s);
+        }
+    }
+
+    /// The wind to plan and guide with: the running mean of the autopilot's
+    /// estimate, or the context's reading of it (calm without one).
+    fn wind_ne_mps(&mut self, ctx: &GlideContext, state: &VehicleState) -> [f64; 2] {
+        self.observe_wind(state);
+        self.wind_mean
+            .mean_ne_mps()
+            .unwrap_or_else(|| ctx.wind_ne_mps(state))
+    }
+
     fn reset_to_monitoring(&mut self) {
         if matches!(self.stage, Stage::Gliding) && self.authority != Authority::Idle {
             return;
@@ -434,7 +453,7 @@ impl Executive {
             self.hand_back(HandBack::NoLandingSite, false);
             return;
         };
-        let wind = ctx.wind_ne_mps(state);
+        let wind = self.wind_ne_mps(&ctx, state);
         self.context = Some(Arc::new(ctx));
         self.stage = Stage::Planning;
         self.queue_plan(start, wind, PlanReason::Failure);
@@ -530,13 +549,9 @@ impl Executive {
             return;
         };
         let e = &r.plan.evaluations[i];
-        self.glide = Some(LiveGlide::new(
-            &ctx.setup,
-            i,
-            &e.site,
-            e.flight.geometry,
-            &r.start,
-        ));
+        let mut glide = LiveGlide::new(&ctx.setup, i, &e.site, e.flight.geometry, &r.start);
+        glide.set_downwind_trim(e.downwind_trim_m);
+        self.glide = Some(glide);
         self.stage = Stage::Gliding;
         self.note("phase", json!({ "phase": Phase::Cruise, "site": e.site }));
         if !self.cfg.take_control {
@@ -642,12 +657,21 @@ impl Executive {
                 "why_not": e_cur.reason,
                 "arrival_margin_m": e_cur.arrival_margin_m,
                 "predicted_landing_time_s": e_cur.landing_time_s,
+                "downwind_trim_m": e_cur.downwind_trim_m,
                 "committed": committed,
                 "switch_to": switched_to.map(|i| r.plan.evaluations[i].site.clone()),
                 "sites": sites_json,
                 "compute_time_s": r.plan.compute_time_s,
             }),
         );
+        if switched_to.is_none() {
+            // Staying: the re-plan flew this very pattern and says how long
+            // the downwind leg must be to touch down at the aimed point.
+            let trim_m = e_cur.downwind_trim_m;
+            if let Some(g) = self.glide.as_mut() {
+                g.set_downwind_trim(trim_m);
+            }
+        }
         if let Some(i) = switched_to {
             let Some(ctx) = self.context.clone() else {
                 return;
@@ -671,13 +695,9 @@ impl Executive {
                     e_cur.reason.clone().unwrap_or_default()
                 ),
             );
-            self.glide = Some(LiveGlide::new(
-                &ctx.setup,
-                i,
-                &e.site,
-                e.flight.geometry,
-                &r.start,
-            ));
+            let mut glide = LiveGlide::new(&ctx.setup, i, &e.site, e.flight.geometry, &r.start);
+            glide.set_downwind_trim(e.downwind_trim_m);
+            self.glide = Some(glide);
             self.note("phase", json!({ "phase": Phase::Cruise, "site": e.site }));
         } else if let Some(w) = why {
             self.say(MavSeverity::MAV_SEVERITY_CRITICAL, &w);
@@ -863,6 +883,7 @@ impl Executive {
 
     /// Fresh attitude or position telemetry (a clock frame): one control step.
     pub fn on_clock(&mut self, state: &VehicleState, now: Instant) {
+        self.observe_wind(state);
         if self.stage != Stage::Gliding {
             return;
         }
@@ -890,7 +911,10 @@ impl Executive {
         {
             return;
         }
-        let wind = ctx.wind_ne_mps(state);
+        let wind = self
+            .wind_mean
+            .mean_ne_mps()
+            .unwrap_or_else(|| ctx.wind_ne_mps(state));
         let Some(step) = glide.step(&ctx.setup, &s, wind) else {
             return;
         };

@@ -318,6 +318,12 @@ pub struct Guidance {
     decided_this_pass: bool,
     /// Energy surplus at the first loiter entry or direct approach, m.
     margin_m: Option<f64>,
+    /// Added to the downwind leg the surplus asks for (m, may be negative;
+    /// the leg never goes below zero). The planner sets it from where its
+    /// fast-time flight of this very pattern touches down, so the touchdown
+    /// comes at the aimed fraction of the runway although the slopes were
+    /// computed once, in the wind of the moment (two-way adaptation).
+    downwind_trim_m: f64,
 }
 
 /// Airspeed schedule: best glide, plus half the headwind (speed to fly for
@@ -350,7 +356,25 @@ impl Guidance {
             cruise_from: start.pos_ne_m(),
             decided_this_pass: false,
             margin_m: None,
+            downwind_trim_m: 0.0,
         }
+    }
+
+    pub fn downwind_trim_m(&self) -> f64 {
+        self.downwind_trim_m
+    }
+
+    /// Sets the downwind trim (non-finite values are ignored). It matters
+    /// until the base turn begins.
+    pub fn set_downwind_trim(&mut self, trim_m: f64) {
+        if trim_m.is_finite() {
+            self.downwind_trim_m = trim_m;
+        }
+    }
+
+    /// Whether a trim still changes the pattern: the base turn has not begun.
+    pub fn trim_pending(&self) -> bool {
+        self.phase < Phase::Approach || matches!(self.leg, Leg::Downwind { .. })
     }
 
     pub fn phase(&self) -> Phase {
@@ -467,6 +491,7 @@ impl Guidance {
         if self.phase >= Phase::Approach {
             match self.leg {
                 Leg::Downwind { length_m } => {
+                    let length_m = (length_m + self.downwind_trim_m).max(0.0);
                     let along = (p - g.downwind_start_ne_m).dot(&(-dir));
                     if along >= length_m {
                         self.leg = Leg::Base {
@@ -535,6 +560,7 @@ impl Guidance {
                     )
                 }
                 (_, Leg::Downwind { length_m }) => {
+                    let length_m = (length_m + self.downwind_trim_m).max(0.0);
                     let end = g.downwind_start_ne_m - length_m * dir;
                     let c = carrot::line(p, g.downwind_start_ne_m, end, self.cfg.lookahead_m);
                     let to_go = (end - p).norm()

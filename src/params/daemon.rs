@@ -142,6 +142,9 @@ pub struct PlannerParams {
     pub sites_file: String,
     pub step_s: f64,
     pub replan_period_s: f64,
+    /// Time constant of the running mean of the autopilot's wind estimate
+    /// that the planner and guidance use, s (0 = the latest estimate).
+    pub wind_mean_time_constant_s: f64,
     pub arrival_margin_min_m: f64,
     pub touchdown_max_frac: f64,
     pub max_glide_time_s: f64,
@@ -565,6 +568,13 @@ impl DaemonParams {
             "s",
             0.5,
             120.0,
+        );
+        c.range(
+            "planner.wind_mean_time_constant_s",
+            p.wind_mean_time_constant_s,
+            "s",
+            0.0,
+            300.0,
         );
         c.range(
             "planner.arrival_margin_min_m",

@@ -31,6 +31,13 @@ const COARSE_ABOVE_AGL_M: f64 = 60.0;
 /// step on the paper's scenarios).
 pub const SAMPLE_STEP_FACTOR: f64 = 2.5;
 
+/// A fast-time touchdown within this of the aimed point along the runway
+/// needs no downwind trim, m.
+const TRIM_TOLERANCE_M: f64 = 15.0;
+
+/// Largest downwind trim, m: beyond this the surplus is a lap's business.
+const TRIM_MAX_M: f64 = 3000.0;
+
 /// One point of a flown or predicted track.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct TrackPoint {
@@ -91,11 +98,7 @@ pub fn fly(
     record_every_s: f64,
 ) -> Flight {
     let w0 = wind_estimate(start.height_m);
-    let geometry = LandingGeometry::new(runway, start, w0, &setup.glider, &setup.guidance);
-    let pattern = Pattern {
-        guidance: Guidance::new(geometry, start, setup.guidance),
-        follower: PathFollower::new(setup.control),
-    };
+    let pattern = Pattern::fresh(setup, start, runway, w0);
     fly_pattern(
         setup,
         start,
@@ -115,6 +118,23 @@ pub fn fly(
 pub struct Pattern {
     pub guidance: Guidance,
     pub follower: PathFollower,
+}
+
+impl Pattern {
+    /// A new pattern to `runway` from `start`, placed in the wind `wind_ne_mps`.
+    pub fn fresh(
+        setup: &Setup,
+        start: &GliderState,
+        runway: Runway,
+        wind_ne_mps: [f64; 2],
+    ) -> Self {
+        let geometry =
+            LandingGeometry::new(runway, start, wind_ne_mps, &setup.glider, &setup.guidance);
+        Self {
+            guidance: Guidance::new(geometry, start, setup.guidance),
+            follower: PathFollower::new(setup.control),
+        }
+    }
 }
 
 /// [`fly`] continuing `pattern` from `start`.
@@ -138,6 +158,10 @@ pub fn fly_pattern(
             .max(setup.step_s),
     );
     let mut s = *start;
+    // The live bank can be a degree past the envelope (the autopilot's
+    // overshoot in turbulence): that is not the plan's doing, and judged as
+    // such it made a re-plan abandon a good site. The plan starts inside.
+    s.bank_rad = s.bank_rad.clamp(-glider.bank_max_rad, glider.bank_max_rad);
     let Pattern {
         mut guidance,
         mut follower,
@@ -413,6 +437,9 @@ pub struct SiteEvaluation {
     pub touchdown: Option<Touchdown>,
     /// Fraction of the wind samples around the estimate that also land.
     pub wind_success_frac: Option<f64>,
+    /// The downwind trim the fast-time flight was flown with (see
+    /// [`trimmed_flight`]); the glide flown online takes it over.
+    pub downwind_trim_m: f64,
     pub compute_time_s: f64,
     #[serde(skip)]
     pub flight: Flight,
@@ -458,34 +485,103 @@ pub fn fly_steady(
     )
 }
 
-/// [`fly_steady`] from a pattern in progress, or a fresh one.
-fn fly_steady_from(
+/// [`fly_steady`] continuing `pattern`.
+fn fly_steady_pattern(
     setup: &Setup,
     start: &GliderState,
-    runway: Runway,
-    pattern: Option<&Pattern>,
+    pattern: &Pattern,
     wind: [f64; 2],
     max_s: f64,
     record_every_s: f64,
 ) -> Flight {
-    match pattern {
-        None => fly_steady(setup, start, runway, wind, max_s, record_every_s),
-        Some(p) => {
-            let mut plant = move |_, _, _| WindSample {
-                ne_mps: wind,
-                up_mps: 0.0,
-            };
-            fly_pattern(
-                setup,
-                start,
-                p.clone(),
-                &mut |_| wind,
-                &mut plant,
-                start.t_s + max_s,
-                record_every_s,
-            )
+    let mut plant = move |_, _, _| WindSample {
+        ne_mps: wind,
+        up_mps: 0.0,
+    };
+    fly_pattern(
+        setup,
+        start,
+        pattern.clone(),
+        &mut |_| wind,
+        &mut plant,
+        start.t_s + max_s,
+        record_every_s,
+    )
+}
+
+/// Flies `pattern` in the steady `wind`, and where the touchdown misses the
+/// aimed point (`guidance.touchdown_frac` of the runway) while the downwind
+/// leg can still change, once more with the downwind trim corrected by the
+/// miss: the better of the two flights and its pattern.
+///
+/// The surplus at U' is flown off with slopes computed once, when the
+/// pattern was placed; what the fast-time flight of the whole remaining
+/// pattern says is better. A leg longer by d moves the touchdown back by
+/// d·(final + downwind slope)/final slope, whence the gain; a secant step
+/// follows. The trim only lengthens the leg: a short touchdown is reported,
+/// not hidden by cutting the pattern (a wind still changing would eat it).
+pub fn trimmed_flight(
+    setup: &Setup,
+    start: &GliderState,
+    pattern: Pattern,
+    wind: [f64; 2],
+) -> (Pattern, Flight) {
+    let first = fly_steady_pattern(
+        setup,
+        start,
+        &pattern,
+        wind,
+        setup.max_glide_time_s,
+        setup.record_every_s,
+    );
+    let runway = first.geometry.runway;
+    let target_m = setup.guidance.touchdown_frac * runway.length_m;
+    let miss = |f: &Flight| f.touchdown.map(|t| t.along_m - target_m);
+    let Some(miss_m) = miss(&first) else {
+        return (pattern, first);
+    };
+    if !pattern.guidance.trim_pending() || miss_m.abs() <= TRIM_TOLERANCE_M {
+        return (pattern, first);
+    }
+    let g = &first.geometry;
+    let gain = g.final_slope / (g.final_slope + g.downwind_slope).max(1e-6);
+    let trim_m = (pattern.guidance.downwind_trim_m() + miss_m * gain).clamp(0.0, TRIM_MAX_M);
+    let fly_trimmed = |trim_m: f64| {
+        let mut p = pattern.clone();
+        p.guidance.set_downwind_trim(trim_m);
+        let f = fly_steady_pattern(
+            setup,
+            start,
+            &p,
+            wind,
+            setup.max_glide_time_s,
+            setup.record_every_s,
+        );
+        (p, f)
+    };
+    let mut best = (pattern.clone(), first);
+    let mut best_miss_m = miss_m;
+    let (trim_1, miss_1) = (pattern.guidance.downwind_trim_m(), miss_m);
+    let second = fly_trimmed(trim_m);
+    let Some(miss_2) = miss(&second.1) else {
+        return best;
+    };
+    if miss_2.abs() < best_miss_m.abs() {
+        best_miss_m = miss_2;
+        best = second;
+    }
+    // The gain is a small-angle estimate: one secant step between the two
+    // flights corrects what it got wrong (a test asks for the aimed point
+    // within 60 m in a wind 7 m/s off the one the pattern was placed in).
+    let slope = (miss_2 - miss_1) / (trim_m - trim_1);
+    if best_miss_m.abs() > TRIM_TOLERANCE_M && (trim_m - trim_1).abs() > 1.0 && slope < -0.1 {
+        let trim_3 = (trim_m - miss_2 / slope).clamp(0.0, TRIM_MAX_M);
+        let third = fly_trimmed(trim_3);
+        if miss(&third.1).is_some_and(|m| m.abs() < best_miss_m.abs()) {
+            best = third;
         }
     }
+    best
 }
 
 /// Evaluates one site from `start` in the steady `wind` (north/east, m/s).
@@ -507,15 +603,10 @@ pub fn evaluate_from(
     pattern: Option<&Pattern>,
 ) -> SiteEvaluation {
     let t0 = Instant::now();
-    let flight = fly_steady_from(
-        setup,
-        start,
-        c.runway,
-        pattern,
-        wind,
-        setup.max_glide_time_s,
-        setup.record_every_s,
-    );
+    let pattern = pattern
+        .cloned()
+        .unwrap_or_else(|| Pattern::fresh(setup, start, c.runway, wind));
+    let (pattern, flight) = trimmed_flight(setup, start, pattern, wind);
     let verdict = judge(setup, &flight, &c.runway);
     let wind_success_frac = (setup.wind_samples > 1).then(|| {
         let mut sampler = setup.clone();
@@ -529,11 +620,10 @@ pub fn evaluate_from(
                 if beyond_reach(setup, start, *w, &c.runway) {
                     return false;
                 }
-                let f = fly_steady_from(
+                let f = fly_steady_pattern(
                     &sampler,
                     start,
-                    c.runway,
-                    pattern,
+                    &pattern,
                     *w,
                     setup.max_glide_time_s,
                     f64::INFINITY,
@@ -561,6 +651,7 @@ pub fn evaluate_from(
         arrival_margin_m: flight.margin_m,
         touchdown: flight.touchdown,
         wind_success_frac,
+        downwind_trim_m: pattern.guidance.downwind_trim_m(),
         compute_time_s: t0.elapsed().as_secs_f64(),
         flight,
     }

@@ -36,6 +36,10 @@ struct Args {
     /// Python with jsbsim (default: $MASC_PYTHON, the repository's .venv, python3).
     #[arg(long)]
     python: Option<String>,
+    /// Fly only this case (repeatable): the same draw as in the full
+    /// campaign of this seed, its events in <out>/events/.
+    #[arg(long = "case")]
+    cases: Vec<usize>,
 }
 
 fn main() -> ExitCode {
@@ -51,6 +55,7 @@ fn main() -> ExitCode {
         },
         params: a.params,
         out_dir: a.out.clone(),
+        only: a.cases,
     };
     match campaign::run(&args) {
         Ok(results) => {
