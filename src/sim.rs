@@ -151,17 +151,10 @@ pub fn simulate(setup: &Setup, scenario: &Scenario, profile: &AircraftProfile) -
     let runway = runways[target].1;
     let mut weather = weather_of(scenario);
     let estimator = weather_of(scenario);
-    // The pattern the planner judged, with its downwind trim.
-    let judged = &plan.evaluations[target];
-    let mut pattern = planner::Pattern {
-        guidance: crate::guidance::Guidance::new(judged.flight.geometry, &start, setup.guidance),
-        follower: crate::control::PathFollower::new(setup.control),
-    };
-    pattern.guidance.set_downwind_trim(judged.downwind_trim_m);
     let flight = planner::fly_pattern(
         setup,
         &start,
-        pattern,
+        plan.evaluations[target].pattern(setup, &start),
         &mut |h| estimator.mean_ne_mps(h),
         &mut |t, h, dt| weather.sample(t, h, dt),
         scenario.duration_s,

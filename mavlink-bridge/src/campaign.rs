@@ -113,15 +113,20 @@ pub fn random_scenario(index: usize, seed: u64, aircraft: &str) -> String {
     text
 }
 
+/// Under the output directory: each case's scenario file and its events.
+const SCENARIOS_DIR: &str = "scenarios";
+const EVENTS_DIR: &str = "events";
+
 /// Flies one case.
 fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
     let seed = args.seed.wrapping_mul(1_000_003).wrapping_add(index as u64);
     let p = DaemonParams::load(&args.params, &[]).map_err(|e| e.to_string())?;
     let profile = AircraftProfile::load(&p.aircraft_path()).map_err(|e| e.to_string())?;
     let aircraft = p.planner.aircraft.clone();
-    let dir = args.out_dir.join("scenarios");
-    std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
-    let file = dir.join(format!("campaign-{index:03}.toml"));
+    let file = args
+        .out_dir
+        .join(SCENARIOS_DIR)
+        .join(format!("campaign-{index:03}.toml"));
     std::fs::write(&file, random_scenario(index, seed, &aircraft)).map_err(|e| e.to_string())?;
     let scenario = Scenario::load(&file).map_err(|e| e.to_string())?;
     let sites = SiteSet::load(&file).map_err(|e| e.to_string())?;
@@ -135,15 +140,16 @@ fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
         }
     };
     let run = inprocess::fly(bridge, session);
-    let events_dir = args.out_dir.join("events");
-    std::fs::create_dir_all(&events_dir).map_err(|e| e.to_string())?;
     let events: String = run
         .events
         .iter()
         .filter_map(|e| serde_json::to_string(e).ok())
         .map(|line| line + "\n")
         .collect();
-    let events_file = events_dir.join(format!("campaign-{index:03}.jsonl"));
+    let events_file = args
+        .out_dir
+        .join(EVENTS_DIR)
+        .join(format!("campaign-{index:03}.jsonl"));
     std::fs::write(&events_file, events).map_err(|e| e.to_string())?;
     let sel = run.events.iter().find(|e| e.event == "site_selected");
     let chosen_feasible = sel.is_some_and(|e| e.detail["feasible"] == true);
@@ -241,7 +247,9 @@ pub fn wilson(k: usize, n: usize) -> (f64, f64) {
 /// A case that cannot be set up (bad parameters, no JSBSim), or an
 /// unwritable output directory.
 pub fn run(args: &CampaignArgs) -> Result<Vec<CaseResult>, String> {
-    std::fs::create_dir_all(&args.out_dir).map_err(|e| e.to_string())?;
+    for dir in [SCENARIOS_DIR, EVENTS_DIR] {
+        std::fs::create_dir_all(args.out_dir.join(dir)).map_err(|e| e.to_string())?;
+    }
     let done = AtomicUsize::new(0);
     let ok = AtomicUsize::new(0);
     let t0 = std::time::Instant::now();

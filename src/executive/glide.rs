@@ -4,7 +4,7 @@
 use crate::control::{AttitudeTarget, PathFollower};
 use crate::guidance::{Guidance, GuidanceOutput, LandingGeometry, Phase};
 use crate::model::GliderState;
-use crate::planner::{Pattern, Setup};
+use crate::planner::{Pattern, Setup, SiteEvaluation};
 
 /// Longest step the path follower integrates; after a longer gap (telemetry
 /// lost and back) the step restarts from here rather than winding the
@@ -33,20 +33,16 @@ pub struct GlideStep {
 }
 
 impl LiveGlide {
-    /// Flies `geometry` (the plan's, so the online glide is the one that was
-    /// judged feasible) from `start`.
-    pub fn new(
-        setup: &Setup,
-        site: usize,
-        site_name: &str,
-        geometry: LandingGeometry,
-        start: &GliderState,
-    ) -> Self {
+    /// Flies the pattern the plan judged for site `site` (its geometry and
+    /// downwind trim, so the online glide is the one judged feasible) from
+    /// the plan's `start`.
+    pub fn new(setup: &Setup, site: usize, judged: &SiteEvaluation, start: &GliderState) -> Self {
+        let Pattern { guidance, follower } = judged.pattern(setup, start);
         Self {
             site,
-            site_name: site_name.to_string(),
-            guidance: Guidance::new(geometry, start, setup.guidance),
-            follower: PathFollower::new(setup.control),
+            site_name: judged.site.clone(),
+            guidance,
+            follower,
             last_step_t_s: start.t_s,
             last: None,
         }
@@ -56,7 +52,7 @@ impl LiveGlide {
         self.guidance.phase()
     }
 
-    /// Takes over the planner's downwind trim for this pattern.
+    /// Takes over a re-plan's downwind trim for this pattern.
     pub fn set_downwind_trim(&mut self, trim_m: f64) {
         self.guidance.set_downwind_trim(trim_m);
     }

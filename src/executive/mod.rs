@@ -399,6 +399,8 @@ impl Executive {
         }
     }
 
+    /// Every clock frame feeds the autopilot's wind estimate to the mean
+    /// (repeated stamps change nothing).
     fn observe_wind(&mut self, state: &VehicleState) {
         if let Some(w) = &state.wind {
             let v = w.value.vel_ned_mps;
@@ -408,8 +410,7 @@ impl Executive {
 
     /// The wind to plan and guide with: the running mean of the autopilot's
     /// estimate, or the context's reading of it (calm without one).
-    fn wind_ne_mps(&mut self, ctx: &GlideContext, state: &VehicleState) -> [f64; 2] {
-        self.observe_wind(state);
+    fn wind_ne_mps(&self, ctx: &GlideContext, state: &VehicleState) -> [f64; 2] {
         self.wind_mean
             .mean_ne_mps()
             .unwrap_or_else(|| ctx.wind_ne_mps(state))
@@ -453,6 +454,7 @@ impl Executive {
             self.hand_back(HandBack::NoLandingSite, false);
             return;
         };
+        self.observe_wind(state);
         let wind = self.wind_ne_mps(&ctx, state);
         self.context = Some(Arc::new(ctx));
         self.stage = Stage::Planning;
@@ -549,9 +551,7 @@ impl Executive {
             return;
         };
         let e = &r.plan.evaluations[i];
-        let mut glide = LiveGlide::new(&ctx.setup, i, &e.site, e.flight.geometry, &r.start);
-        glide.set_downwind_trim(e.downwind_trim_m);
-        self.glide = Some(glide);
+        self.glide = Some(LiveGlide::new(&ctx.setup, i, e, &r.start));
         self.stage = Stage::Gliding;
         self.note("phase", json!({ "phase": Phase::Cruise, "site": e.site }));
         if !self.cfg.take_control {
@@ -664,14 +664,6 @@ impl Executive {
                 "compute_time_s": r.plan.compute_time_s,
             }),
         );
-        if switched_to.is_none() {
-            // Staying: the re-plan flew this very pattern and says how long
-            // the downwind leg must be to touch down at the aimed point.
-            let trim_m = e_cur.downwind_trim_m;
-            if let Some(g) = self.glide.as_mut() {
-                g.set_downwind_trim(trim_m);
-            }
-        }
         if let Some(i) = switched_to {
             let Some(ctx) = self.context.clone() else {
                 return;
@@ -695,12 +687,17 @@ impl Executive {
                     e_cur.reason.clone().unwrap_or_default()
                 ),
             );
-            let mut glide = LiveGlide::new(&ctx.setup, i, &e.site, e.flight.geometry, &r.start);
-            glide.set_downwind_trim(e.downwind_trim_m);
-            self.glide = Some(glide);
+            self.glide = Some(LiveGlide::new(&ctx.setup, i, e, &r.start));
             self.note("phase", json!({ "phase": Phase::Cruise, "site": e.site }));
-        } else if let Some(w) = why {
-            self.say(MavSeverity::MAV_SEVERITY_CRITICAL, &w);
+        } else {
+            // Staying: the re-plan flew this very pattern and says how long
+            // the downwind leg must be to touch down at the aimed point.
+            if let Some(g) = self.glide.as_mut() {
+                g.set_downwind_trim(e_cur.downwind_trim_m);
+            }
+            if let Some(w) = why {
+                self.say(MavSeverity::MAV_SEVERITY_CRITICAL, &w);
+            }
         }
     }
 
@@ -903,6 +900,7 @@ impl Executive {
         if matches!(self.authority, Authority::Suspended { .. }) {
             self.resume(t_s, now);
         }
+        let wind = self.wind_ne_mps(&ctx, state);
         let Some(glide) = self.glide.as_mut() else {
             return;
         };
@@ -911,10 +909,6 @@ impl Executive {
         {
             return;
         }
-        let wind = self
-            .wind_mean
-            .mean_ne_mps()
-            .unwrap_or_else(|| ctx.wind_ne_mps(state));
         let Some(step) = glide.step(&ctx.setup, &s, wind) else {
             return;
         };

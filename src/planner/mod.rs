@@ -454,6 +454,19 @@ pub struct Plan {
     pub compute_time_s: f64,
 }
 
+impl SiteEvaluation {
+    /// The pattern this evaluation judged, to be flown from `start` (the
+    /// plan's start): its geometry and its downwind trim.
+    pub fn pattern(&self, setup: &Setup, start: &GliderState) -> Pattern {
+        let mut p = Pattern {
+            guidance: Guidance::new(self.flight.geometry, start, setup.guidance),
+            follower: PathFollower::new(setup.control),
+        };
+        p.guidance.set_downwind_trim(self.downwind_trim_m);
+        p
+    }
+}
+
 impl Plan {
     pub fn chosen(&self) -> Option<&SiteEvaluation> {
         self.chosen.map(|i| &self.evaluations[i])
@@ -526,59 +539,56 @@ pub fn trimmed_flight(
     pattern: Pattern,
     wind: [f64; 2],
 ) -> (Pattern, Flight) {
-    let first = fly_steady_pattern(
-        setup,
-        start,
-        &pattern,
-        wind,
-        setup.max_glide_time_s,
-        setup.record_every_s,
-    );
-    let runway = first.geometry.runway;
-    let target_m = setup.guidance.touchdown_frac * runway.length_m;
-    let miss = |f: &Flight| f.touchdown.map(|t| t.along_m - target_m);
-    let Some(miss_m) = miss(&first) else {
-        return (pattern, first);
-    };
-    if !pattern.guidance.trim_pending() || miss_m.abs() <= TRIM_TOLERANCE_M {
-        return (pattern, first);
-    }
-    let g = &first.geometry;
-    let gain = g.final_slope / (g.final_slope + g.downwind_slope).max(1e-6);
-    let trim_m = (pattern.guidance.downwind_trim_m() + miss_m * gain).clamp(0.0, TRIM_MAX_M);
-    let fly_trimmed = |trim_m: f64| {
-        let mut p = pattern.clone();
-        p.guidance.set_downwind_trim(trim_m);
-        let f = fly_steady_pattern(
+    let fly = |p: &Pattern| {
+        fly_steady_pattern(
             setup,
             start,
-            &p,
+            p,
             wind,
             setup.max_glide_time_s,
             setup.record_every_s,
-        );
-        (p, f)
+        )
     };
-    let mut best = (pattern.clone(), first);
-    let mut best_miss_m = miss_m;
-    let (trim_1, miss_1) = (pattern.guidance.downwind_trim_m(), miss_m);
-    let second = fly_trimmed(trim_m);
-    let Some(miss_2) = miss(&second.1) else {
-        return best;
+    let with_trim = |trim_m: f64| {
+        let mut p = pattern.clone();
+        p.guidance.set_downwind_trim(trim_m.clamp(0.0, TRIM_MAX_M));
+        p
     };
-    if miss_2.abs() < best_miss_m.abs() {
-        best_miss_m = miss_2;
-        best = second;
+    let first = fly(&pattern);
+    let target_m = setup.guidance.touchdown_frac * first.geometry.runway.length_m;
+    let miss = |f: &Flight| f.touchdown.map(|t| t.along_m - target_m);
+    let trim_0 = pattern.guidance.downwind_trim_m();
+    let Some(miss_0) = miss(&first) else {
+        return (pattern, first);
+    };
+    let g = &first.geometry;
+    let gain = g.final_slope / (g.final_slope + g.downwind_slope).max(1e-6);
+    let second = with_trim(trim_0 + miss_0 * gain);
+    let trim_1 = second.guidance.downwind_trim_m();
+    // Within the tolerance, past the base turn, or a short touchdown with
+    // the leg already at its own length (the same trim: the same flight).
+    if miss_0.abs() <= TRIM_TOLERANCE_M || !pattern.guidance.trim_pending() || trim_1 == trim_0 {
+        return (pattern, first);
     }
+    let flown = fly(&second);
+    let second = (second, flown);
+    let Some(miss_1) = miss(&second.1) else {
+        return (pattern, first);
+    };
+    let (mut best, best_miss_m) = if miss_1.abs() < miss_0.abs() {
+        (second, miss_1)
+    } else {
+        ((pattern.clone(), first), miss_0)
+    };
     // The gain is a small-angle estimate: one secant step between the two
     // flights corrects what it got wrong (a test asks for the aimed point
     // within 60 m in a wind 7 m/s off the one the pattern was placed in).
-    let slope = (miss_2 - miss_1) / (trim_m - trim_1);
-    if best_miss_m.abs() > TRIM_TOLERANCE_M && (trim_m - trim_1).abs() > 1.0 && slope < -0.1 {
-        let trim_3 = (trim_m - miss_2 / slope).clamp(0.0, TRIM_MAX_M);
-        let third = fly_trimmed(trim_3);
-        if miss(&third.1).is_some_and(|m| m.abs() < best_miss_m.abs()) {
-            best = third;
+    let slope = (miss_1 - miss_0) / (trim_1 - trim_0);
+    if best_miss_m.abs() > TRIM_TOLERANCE_M && (trim_1 - trim_0).abs() > 1.0 && slope < -0.1 {
+        let third = with_trim(trim_1 - miss_1 / slope);
+        let flown = fly(&third);
+        if miss(&flown).is_some_and(|m| m.abs() < best_miss_m.abs()) {
+            best = (third, flown);
         }
     }
     best
