@@ -20,13 +20,19 @@ use plotters::prelude::*;
 use rayon::prelude::*;
 
 use crate::inprocess;
-use crate::world::{Bridge, BridgeOptions};
+use crate::world::{Bridge, BridgeOptions, JsbsimTurbulence};
 
 /// Which plant flies the campaign.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Backend {
     Builtin,
-    Jsbsim { python: String },
+    /// JSBSim's c172p, in its own Milspec turbulence or the built-in
+    /// model's (fed in as wind): the difference splits the planner's model
+    /// error from what turbulence does to the aircraft.
+    Jsbsim {
+        python: String,
+        turbulence: JsbsimTurbulence,
+    },
 }
 
 #[derive(Debug, Clone)]
@@ -132,10 +138,11 @@ fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
     let sites = SiteSet::load(&file).map_err(|e| e.to_string())?;
     let stall = profile.engine_out.stall_speed_mps;
     let session = Session::with_aircraft(p, profile.clone(), Some(sites));
-    let opts = BridgeOptions::default();
+    let mut opts = BridgeOptions::default();
     let bridge = match &args.backend {
         Backend::Builtin => Bridge::new(scenario.clone(), profile, &opts),
-        Backend::Jsbsim { python } => {
+        Backend::Jsbsim { python, turbulence } => {
+            opts.jsbsim_turbulence = *turbulence;
             Bridge::jsbsim(scenario.clone(), profile, &opts, python).map_err(|e| e.to_string())?
         }
     };
@@ -314,7 +321,14 @@ fn summary(args: &CampaignArgs, r: &[CaseResult], wall_s: f64) -> String {
     let mut s = String::new();
     let backend = match &args.backend {
         Backend::Builtin => "built-in",
-        Backend::Jsbsim { .. } => "JSBSim c172p",
+        Backend::Jsbsim {
+            turbulence: JsbsimTurbulence::Milspec,
+            ..
+        } => "JSBSim c172p (Milspec turbulence)",
+        Backend::Jsbsim {
+            turbulence: JsbsimTurbulence::Masc,
+            ..
+        } => "JSBSim c172p (the built-in model's turbulence)",
     };
     let _ = writeln!(
         s,
@@ -393,7 +407,14 @@ fn summary(args: &CampaignArgs, r: &[CaseResult], wall_s: f64) -> String {
     worst.sort_by(|a, b| a.any_feasible.cmp(&b.any_feasible).reverse());
     let sim = match &args.backend {
         Backend::Builtin => "builtin",
-        Backend::Jsbsim { .. } => "jsbsim",
+        Backend::Jsbsim {
+            turbulence: JsbsimTurbulence::Milspec,
+            ..
+        } => "jsbsim",
+        Backend::Jsbsim {
+            turbulence: JsbsimTurbulence::Masc,
+            ..
+        } => "jsbsim --jsbsim-turbulence masc",
     };
     let _ = writeln!(s, "## Failed cases\n\nRe-fly one with `masc-campaign --seed {} --sim {sim} --case N` (the same draw; every case's events are in `events/campaign-NNN.jsonl`), or fly its scenario file with `mavlink-bridge` and `masc run`.\n\n| case | seed | feasible at failure | outcome | why | file |\n|---|---|---|---|---|---|", args.seed);
     for c in worst.iter().take(20) {

@@ -48,7 +48,7 @@ fn fly(scenario: &str, params: &str, face: &str, speedup: f64) -> Flown {
 }
 
 fn fly_sim(scenario: &str, params: &str, face: &str, speedup: f64, sim: &str) -> Flown {
-    fly_sim_with(scenario, params, face, speedup, sim, None)
+    fly_sim_with(scenario, params, face, speedup, sim, None, &[])
 }
 
 fn fly_sim_with(
@@ -58,9 +58,15 @@ fn fly_sim_with(
     speedup: f64,
     sim: &str,
     intruder: Option<Intruder>,
+    bridge_args: &[&str],
 ) -> Flown {
-    let dir = std::env::temp_dir().join(format!("masc-udp-{sim}-{face}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    // One directory per flight: `cargo test` runs the tests as threads of
+    // one process, so the process id alone is shared.
+    let stem = Path::new(scenario).file_stem().unwrap().to_string_lossy();
+    let dir = std::env::temp_dir().join(format!(
+        "masc-udp-{sim}-{face}-{stem}-{}",
+        std::process::id()
+    ));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     let events = dir.join("events.jsonl");
@@ -95,6 +101,7 @@ fn fly_sim_with(
         .arg(&scenario)
         .args(["--mavlink", &format!("udpout:127.0.0.1:{port}")])
         .args(["--speedup", &speedup.to_string()])
+        .args(bridge_args)
         .arg("--report")
         .arg(&report)
         .stdout(Stdio::null())
@@ -359,27 +366,115 @@ fn check_report_schema(r: &Value) {
     }
 }
 
+/// The site the daemon meant to land on (the last switch's, else the one
+/// chosen at the failure), from its events file.
+fn intended_site(f: &Flown) -> Option<&str> {
+    let switch = f
+        .events
+        .iter()
+        .rev()
+        .find(|e| e["event"] == "site_switched");
+    match switch {
+        Some(e) => e["to"].as_str(),
+        None => f.events.iter().find(|e| e["event"] == "site_selected")?["site"].as_str(),
+    }
+}
+
+/// The paper's Table 1 (and Table 3's start) on JSBSim over UDP.
 #[test]
-fn jsbsim_over_udp_flies_paper_trial1_end_to_end_onto_site1() {
-    let f = fly_sim(
-        "params/scenarios/paper-t1-trial1.toml",
-        "params/masc.toml",
-        "ardupilot",
-        // The autopilot's 3 s timeout is simulated time: at N× it is 3/N s of
-        // wall time, and the daemon on a loaded 2-core machine must never
-        // pause that long. 12× keeps it at 0.25 s.
-        12.0,
-        "jsbsim",
-    );
-    check_report_schema(&f.report);
-    assert_eq!(f.report["backend"], "jsbsim");
-    let k = kinds(&f);
-    assert_eq!(
-        f.report["outcome"], "landed",
-        "{:#}\n{k:?}\n{}",
-        f.report, f.bridge_stderr
-    );
-    assert_eq!(f.report["site"], "site1");
+fn jsbsim_over_udp_flies_the_paper_tables_1_and_3_within_the_criteria() {
+    fly_paper_over_udp(&["paper-t1-", "paper-t3-"], 6);
+}
+
+/// The paper's Table 2 (wind, turbulence, gusts, shear) on JSBSim over UDP
+/// (a test of its own so the two halves fly on both cores).
+#[test]
+fn jsbsim_over_udp_flies_the_paper_table_2_within_the_criteria() {
+    fly_paper_over_udp(&["paper-t2-"], 5);
+}
+
+/// The paper's scenarios whose file names start with one of `prefixes`
+/// (`count` of them) on JSBSim's c172p, the two programs as a user runs
+/// them over loopback UDP (the validation issue's integration test), each
+/// flight against the criteria and its landing time against the planner's
+/// prediction at the failure.
+fn fly_paper_over_udp(prefixes: &[&str], count: usize) {
+    let profile =
+        masc::params::AircraftProfile::load(&root().join("params/aircraft/cessna172.toml"))
+            .unwrap();
+    let stall = profile.engine_out.stall_speed_mps;
+    let files: Vec<PathBuf> = common::paper_scenarios()
+        .into_iter()
+        .filter(|f| {
+            let name = f.file_name().unwrap().to_string_lossy().to_string();
+            prefixes.iter().any(|p| name.starts_with(p))
+        })
+        .collect();
+    assert_eq!(files.len(), count);
+    println!("{}", common::PAPER_TABLE_HEADER);
+    let mut failures = Vec::new();
+    for file in files {
+        let sc = masc::params::Scenario::load(&file).unwrap();
+        let f = fly_sim_with(
+            file.to_str().unwrap(),
+            "params/masc.toml",
+            "ardupilot",
+            // The autopilot's 3 s timeout is simulated time: at N× it is 3/N
+            // s of wall time, and the daemon on a loaded 2-core machine must
+            // never pause that long. 12× keeps it at 0.25 s.
+            12.0,
+            "jsbsim",
+            None,
+            // As the in-process paper test (jsbsim.rs): in JSBSim's own
+            // Milspec turbulence weather 1 and 3 land short (the README).
+            &["--jsbsim-turbulence", "masc"],
+        );
+        check_report_schema(&f.report);
+        assert_eq!(f.report["backend"], "jsbsim");
+        let r = &f.report;
+        let td = &r["touchdown"];
+        let num = |v: &Value| v.as_f64().unwrap_or(f64::NAN);
+        let selected = f.events.iter().find(|e| e["event"] == "site_selected");
+        let predicted_s = selected.map_or(f64::NAN, |e| num(&e["predicted_landing_time_s"]));
+        let flown_s = num(&td["t_s"]) + mavlink_bridge::BOOT_OFFSET_S
+            - selected.map_or(f64::NAN, |e| num(&e["t_s"]));
+        let err_pct = 100.0 * (flown_s - predicted_s) / predicted_s;
+        println!(
+            "{} | {} | {:.0} | {:+.1} | {:+.1} | {:.2} | {:.2} | {:.1} | {:.0} | {:.0} | {:+.1}",
+            sc.name,
+            r["site"],
+            num(&td["along_m"]),
+            num(&td["cross_m"]),
+            num(&td["heading_err_deg"]),
+            num(&td["sink_mps"]),
+            num(&r["min_airspeed_mps"]) / stall,
+            num(&r["max_bank_deg"]),
+            predicted_s,
+            flown_s,
+            err_pct
+        );
+        let site = sc
+            .sites()
+            .into_iter()
+            .find(|s| r["site"].as_str() == Some(s.name.as_str()));
+        let ok = r["outcome"] == "landed"
+            && r["site"].as_str() == intended_site(&f)
+            && site.is_some_and(|s| {
+                (0.0..=s.length_m / 2.0).contains(&num(&td["along_m"]))
+                    && num(&td["cross_m"]).abs() <= s.width_m / 4.0
+            })
+            && num(&td["heading_err_deg"]).abs() <= 10.0
+            && num(&td["sink_mps"]) <= 2.5
+            && num(&r["min_airspeed_mps"]) >= 1.1 * stall
+            && num(&r["max_bank_deg"]) <= 30.0 + 1.0;
+        if !ok {
+            failures.push(format!("{}: {r:#}\n{}", sc.name, f.bridge_stderr));
+        }
+        if err_pct.is_nan() || err_pct.abs() > 5.0 {
+            failures.push(format!("{}: prediction {err_pct:+.1} %", sc.name));
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
 }
 
 /// From other addresses, all through the glide: the autopilot's own ids
@@ -463,6 +558,7 @@ fn forged_autopilot_frames_and_a_flood_from_other_addresses_change_nothing() {
         4.0,
         "builtin",
         Some(spoof_and_flood),
+        &[],
     );
     let k = kinds(&f);
     println!("{:#}", f.snapshot["peer"]);

@@ -13,6 +13,12 @@ enum Sim {
     Jsbsim,
 }
 
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Turbulence {
+    Milspec,
+    Masc,
+}
+
 #[derive(Debug, Parser)]
 #[command(
     name = "masc-campaign",
@@ -28,6 +34,10 @@ struct Args {
     seed: u64,
     #[arg(long, value_enum, default_value = "jsbsim")]
     sim: Sim,
+    /// JSBSim's turbulence: its own Milspec model, or the built-in model's
+    /// (fed in as wind), as `mavlink-bridge --jsbsim-turbulence`.
+    #[arg(long, value_enum, default_value = "milspec")]
+    jsbsim_turbulence: Turbulence,
     #[arg(long, default_value = "params/masc.toml")]
     params: PathBuf,
     /// Where summary.md, results.json, the SVGs and the scenario files go.
@@ -51,6 +61,10 @@ fn main() -> ExitCode {
             Sim::Builtin => Backend::Builtin,
             Sim::Jsbsim => Backend::Jsbsim {
                 python: mavlink_bridge::python(a.python.as_deref()),
+                turbulence: match a.jsbsim_turbulence {
+                    Turbulence::Milspec => mavlink_bridge::JsbsimTurbulence::Milspec,
+                    Turbulence::Masc => mavlink_bridge::JsbsimTurbulence::Masc,
+                },
             },
         },
         params: a.params,
