@@ -15,12 +15,6 @@ use mavlink_bridge::{profile_path, Bridge, BridgeOptions, FaceKind};
 use tokio::time::Instant;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum TurbArg {
-    Milspec,
-    Masc,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum Sim {
     Jsbsim,
     Xplane,
@@ -73,7 +67,7 @@ struct Args {
     /// JSBSim's turbulence: its own Milspec model, or the built-in model's
     /// (fed in as wind).
     #[arg(long, value_enum, default_value = "milspec")]
-    jsbsim_turbulence: TurbArg,
+    jsbsim_turbulence: mavlink_bridge::JsbsimTurbulence,
     /// ArduPlane AIRSPEED_MIN, m/s (the bank clamp below it).
     #[arg(long, default_value_t = 10.0)]
     airspeed_min: f64,
@@ -141,10 +135,7 @@ fn run(args: Args) -> Result<(), String> {
         noise: args.noise,
         airspeed_min_mps: args.airspeed_min,
         stall_prevention: !args.no_stall_prevention,
-        jsbsim_turbulence: match args.jsbsim_turbulence {
-            TurbArg::Milspec => mavlink_bridge::JsbsimTurbulence::Milspec,
-            TurbArg::Masc => mavlink_bridge::JsbsimTurbulence::Masc,
-        },
+        jsbsim_turbulence: args.jsbsim_turbulence,
         ..BridgeOptions::default()
     };
     let bridge = match args.sim {

@@ -39,7 +39,7 @@ pub struct BridgeOptions {
 /// default: the higher-fidelity bench), or the built-in model's
 /// Gauss–Markov turbulence fed in as wind (what the paper-scenario tests
 /// fly; see [`crate::jsbsim::Milspec`] for why).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum JsbsimTurbulence {
     #[default]
     Milspec,

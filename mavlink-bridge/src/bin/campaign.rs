@@ -13,12 +13,6 @@ enum Sim {
     Jsbsim,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum Turbulence {
-    Milspec,
-    Masc,
-}
-
 #[derive(Debug, Parser)]
 #[command(
     name = "masc-campaign",
@@ -37,7 +31,7 @@ struct Args {
     /// JSBSim's turbulence: its own Milspec model, or the built-in model's
     /// (fed in as wind), as `mavlink-bridge --jsbsim-turbulence`.
     #[arg(long, value_enum, default_value = "milspec")]
-    jsbsim_turbulence: Turbulence,
+    jsbsim_turbulence: mavlink_bridge::JsbsimTurbulence,
     #[arg(long, default_value = "params/masc.toml")]
     params: PathBuf,
     /// Where summary.md, results.json, the SVGs and the scenario files go.
@@ -61,10 +55,7 @@ fn main() -> ExitCode {
             Sim::Builtin => Backend::Builtin,
             Sim::Jsbsim => Backend::Jsbsim {
                 python: mavlink_bridge::python(a.python.as_deref()),
-                turbulence: match a.jsbsim_turbulence {
-                    Turbulence::Milspec => mavlink_bridge::JsbsimTurbulence::Milspec,
-                    Turbulence::Masc => mavlink_bridge::JsbsimTurbulence::Masc,
-                },
+                turbulence: a.jsbsim_turbulence,
             },
         },
         params: a.params,
