@@ -409,3 +409,38 @@ fn the_downwind_trim_puts_the_touchdown_at_the_aimed_point() {
         }
     }
 }
+
+#[test]
+fn the_trimmed_flight_is_the_flight_its_pattern_flies_from_the_start() {
+    // The planner re-flies only the approach with another trim (the same
+    // flight is resumed where the approach begins). Given trial 1 in a wind
+    // the pattern was not placed in, when the returned pattern is flown
+    // whole from the start, then it is the same flight, point for point.
+    let sc = scenario("paper-t1-trial1.toml");
+    let (setup, _) = setup_for(&sc);
+    let start = masc::sim::state_at_failure(&sc, &masc::model::weather::WindField::calm());
+    let runway = masc::sim::candidates(&sc)[0].runway;
+    let wind = [
+        7.0 * runway.heading_rad.cos(),
+        7.0 * runway.heading_rad.sin(),
+    ];
+    let placed = masc::planner::Pattern::fresh(&setup, &start, runway, [0.0, 0.0]);
+    let (pattern, trimmed) = masc::planner::trimmed_flight(&setup, &start, placed, wind);
+    assert!(pattern.guidance.downwind_trim_m() > 0.0, "a trimmed case");
+    let whole = masc::planner::fly_pattern(
+        &setup,
+        &start,
+        pattern,
+        &mut |_| wind,
+        &mut |_, _, _| masc::model::weather::WindSample {
+            ne_mps: wind,
+            up_mps: 0.0,
+        },
+        start.t_s + setup.max_glide_time_s,
+        setup.record_every_s,
+    );
+    assert_eq!(whole.touchdown, trimmed.touchdown);
+    assert_eq!(whole.track, trimmed.track);
+    assert_eq!(whole.phases, trimmed.phases);
+    assert_eq!(whole.max_bank_rad, trimmed.max_bank_rad);
+}

@@ -147,94 +147,201 @@ pub fn fly_pattern(
     t_max_s: f64,
     record_every_s: f64,
 ) -> Flight {
-    let glider = &setup.glider;
-    let fine = glider.factors(setup.step_s);
-    // Far above the runway in the cruise and the spiral nothing is decided
-    // within a second: a coarser step there costs no accuracy that matters
-    // (a test compares both) and makes the fast-time flight 3× cheaper.
-    let coarse = glider.factors(
-        (COARSE_STEP_FACTOR * setup.step_s)
-            .min(COARSE_STEP_MAX_S)
-            .max(setup.step_s),
+    let mut fast = FastTime::new(setup, start, pattern, t_max_s, record_every_s);
+    fast.run(
+        setup,
+        wind_estimate,
+        plant_wind,
+        t_max_s,
+        record_every_s,
+        None,
     );
-    let mut s = *start;
-    // The live bank can be a degree past the envelope (the autopilot's
-    // overshoot in turbulence): that is not the plan's doing, and judged as
-    // such it made a re-plan abandon a good site. The plan starts inside.
-    s.bank_rad = s.bank_rad.clamp(-glider.bank_max_rad, glider.bank_max_rad);
-    let Pattern {
-        mut guidance,
-        mut follower,
-    } = pattern;
-    let geometry = guidance.geometry;
-    let runway = geometry.runway;
-    let mut flight = Flight {
-        track: Vec::with_capacity(
-            ((t_max_s - s.t_s) / record_every_s.max(fine.dt_s)).clamp(16.0, 20_000.0) as usize,
-        ),
-        touchdown: None,
-        geometry,
-        margin_m: None,
-        min_airspeed_mps: f64::INFINITY,
-        max_bank_rad: 0.0,
-        max_pitch_sp_rad: f64::NEG_INFINITY,
-        min_pitch_sp_rad: f64::INFINITY,
-        phases: vec![(guidance.phase(), s.t_s)],
-        end_t_s: s.t_s,
-    };
-    let mut next_record = s.t_s;
-    while s.t_s < t_max_s {
-        let wind_est = wind_estimate(s.height_m);
-        let g = guidance.update(&s, wind_est, glider);
-        if g.phase != flight.phases.last().map_or(Phase::Cruise, |p| p.0) {
-            flight.phases.push((g.phase, s.t_s));
-        }
-        let f = if g.phase < Phase::Flare && g.height_agl_m > COARSE_ABOVE_AGL_M {
-            &coarse
-        } else {
-            &fine
+    fast.finish()
+}
+
+/// A fast-time flight in progress: the aircraft, its pattern and what has
+/// been recorded so far.
+#[derive(Debug, Clone)]
+struct FastTime {
+    s: GliderState,
+    guidance: Guidance,
+    follower: PathFollower,
+    flight: Flight,
+    next_record: f64,
+}
+
+/// A flight as it was at the last step before its approach began, where a
+/// flight in steady wind resumes with another downwind trim (the trim is
+/// first read in the step that begins the approach, so everything before
+/// is the same whatever the trim). The track and phases are kept as their
+/// lengths: the finished flight holds them.
+#[derive(Debug, Clone)]
+struct BeforeApproach {
+    at: FastTime,
+    track_len: usize,
+    phases_len: usize,
+}
+
+impl BeforeApproach {
+    /// `finished` resumed from here with `trim_m`: the same flight up to
+    /// here, its pattern about to fly the approach with the new trim.
+    fn resume(&self, finished: &Flight, trim_m: f64) -> FastTime {
+        let mut at = self.at.clone();
+        at.guidance.set_downwind_trim(trim_m);
+        at.flight.track = finished.track[..self.track_len].to_vec();
+        at.flight.phases = finished.phases[..self.phases_len].to_vec();
+        at
+    }
+}
+
+impl FastTime {
+    fn new(
+        setup: &Setup,
+        start: &GliderState,
+        pattern: Pattern,
+        t_max_s: f64,
+        record_every_s: f64,
+    ) -> Self {
+        let glider = &setup.glider;
+        let mut s = *start;
+        // The live bank can be a degree past the envelope (the autopilot's
+        // overshoot in turbulence): that is not the plan's doing, and judged
+        // as such it made a re-plan abandon a good site. The plan starts inside.
+        s.bank_rad = s.bank_rad.clamp(-glider.bank_max_rad, glider.bank_max_rad);
+        let Pattern { guidance, follower } = pattern;
+        let capacity = ((t_max_s - s.t_s) / record_every_s.max(setup.step_s)).clamp(16.0, 20_000.0);
+        let flight = Flight {
+            track: Vec::with_capacity(capacity as usize),
+            touchdown: None,
+            geometry: guidance.geometry,
+            margin_m: None,
+            min_airspeed_mps: f64::INFINITY,
+            max_bank_rad: 0.0,
+            max_pitch_sp_rad: f64::NEG_INFINITY,
+            min_pitch_sp_rad: f64::INFINITY,
+            phases: vec![(guidance.phase(), s.t_s)],
+            end_t_s: s.t_s,
         };
-        let dt = f.dt_s;
-        let target: AttitudeTarget =
-            follower.update(&g, s.course_rad(), s.airspeed_mps, s.climb_mps, dt);
-        let flare = g.climb_sp_mps;
-        let input = ModelInput {
-            bank_sp_rad: target.roll_sp_rad,
-            airspeed_sp_mps: target.airspeed_sp_mps,
-            flare_climb_mps: flare,
-        };
-        let w = plant_wind(s.t_s, s.height_m, dt);
-        if s.t_s >= next_record {
-            flight.track.push(point(&s, g.phase));
-            next_record += record_every_s;
-        }
-        model::step_with(glider, f, &mut s, &input, w.ne_mps, w.up_mps);
-        if s.height_m - runway.height_m > 10.0 {
-            flight.min_airspeed_mps = flight.min_airspeed_mps.min(s.airspeed_mps);
-        }
-        flight.max_bank_rad = flight.max_bank_rad.max(s.bank_rad.abs());
-        flight.max_pitch_sp_rad = flight.max_pitch_sp_rad.max(target.pitch_sp_rad);
-        flight.min_pitch_sp_rad = flight.min_pitch_sp_rad.min(target.pitch_sp_rad);
-        if s.height_m <= runway.height_m {
-            let (along_m, cross_m) = runway.along_cross(s.pos_ne_m());
-            flight.touchdown = Some(Touchdown {
-                t_s: s.t_s,
-                north_m: s.north_m,
-                east_m: s.east_m,
-                along_m,
-                cross_m,
-                heading_err_rad: wrap_pi(s.heading_rad - runway.heading_rad),
-                sink_mps: -s.climb_mps,
-                airspeed_mps: s.airspeed_mps,
-                bank_rad: s.bank_rad,
-            });
-            break;
+        Self {
+            next_record: s.t_s,
+            s,
+            guidance,
+            follower,
+            flight,
         }
     }
-    flight.track.push(point(&s, guidance.phase()));
-    flight.margin_m = guidance.margin_m();
-    flight.end_t_s = s.t_s;
-    flight
+
+    /// What resuming needs of this flight now, without its recorded vectors.
+    fn before_approach(&self) -> BeforeApproach {
+        BeforeApproach {
+            at: FastTime {
+                s: self.s,
+                guidance: self.guidance.clone(),
+                follower: self.follower.clone(),
+                flight: Flight {
+                    track: Vec::new(),
+                    phases: Vec::new(),
+                    ..self.flight
+                },
+                next_record: self.next_record,
+            },
+            track_len: self.flight.track.len(),
+            phases_len: self.flight.phases.len(),
+        }
+    }
+
+    /// Flies until touchdown or `t_max_s`. With `before_approach`, keeps
+    /// there the flight as it was at the last step before its approach.
+    fn run(
+        &mut self,
+        setup: &Setup,
+        wind_estimate: &mut dyn FnMut(f64) -> [f64; 2],
+        plant_wind: &mut dyn FnMut(f64, f64, f64) -> WindSample,
+        t_max_s: f64,
+        record_every_s: f64,
+        mut before_approach: Option<&mut BeforeApproach>,
+    ) {
+        let glider = &setup.glider;
+        let fine = glider.factors(setup.step_s);
+        // Far above the runway in the cruise and the spiral nothing is decided
+        // within a second: a coarser step there costs no accuracy that matters
+        // (a test compares both) and makes the fast-time flight 3× cheaper.
+        let coarse = glider.factors(
+            (COARSE_STEP_FACTOR * setup.step_s)
+                .min(COARSE_STEP_MAX_S)
+                .max(setup.step_s),
+        );
+        let runway = self.flight.geometry.runway;
+        while self.s.t_s < t_max_s {
+            if let Some(keep) = before_approach.as_deref_mut() {
+                if self.guidance.phase() < Phase::Approach {
+                    *keep = self.before_approach();
+                }
+            }
+            let Self {
+                s,
+                guidance,
+                follower,
+                flight,
+                next_record,
+            } = self;
+            let wind_est = wind_estimate(s.height_m);
+            let g = guidance.update(s, wind_est, glider);
+            if g.phase != flight.phases.last().map_or(Phase::Cruise, |p| p.0) {
+                flight.phases.push((g.phase, s.t_s));
+            }
+            let f = if g.phase < Phase::Flare && g.height_agl_m > COARSE_ABOVE_AGL_M {
+                &coarse
+            } else {
+                &fine
+            };
+            let dt = f.dt_s;
+            let target: AttitudeTarget =
+                follower.update(&g, s.course_rad(), s.airspeed_mps, s.climb_mps, dt);
+            let input = ModelInput {
+                bank_sp_rad: target.roll_sp_rad,
+                airspeed_sp_mps: target.airspeed_sp_mps,
+                flare_climb_mps: g.climb_sp_mps,
+            };
+            let w = plant_wind(s.t_s, s.height_m, dt);
+            if s.t_s >= *next_record {
+                flight.track.push(point(s, g.phase));
+                *next_record += record_every_s;
+            }
+            model::step_with(glider, f, s, &input, w.ne_mps, w.up_mps);
+            if s.height_m - runway.height_m > 10.0 {
+                flight.min_airspeed_mps = flight.min_airspeed_mps.min(s.airspeed_mps);
+            }
+            flight.max_bank_rad = flight.max_bank_rad.max(s.bank_rad.abs());
+            flight.max_pitch_sp_rad = flight.max_pitch_sp_rad.max(target.pitch_sp_rad);
+            flight.min_pitch_sp_rad = flight.min_pitch_sp_rad.min(target.pitch_sp_rad);
+            if s.height_m <= runway.height_m {
+                let (along_m, cross_m) = runway.along_cross(s.pos_ne_m());
+                flight.touchdown = Some(Touchdown {
+                    t_s: s.t_s,
+                    north_m: s.north_m,
+                    east_m: s.east_m,
+                    along_m,
+                    cross_m,
+                    heading_err_rad: wrap_pi(s.heading_rad - runway.heading_rad),
+                    sink_mps: -s.climb_mps,
+                    airspeed_mps: s.airspeed_mps,
+                    bank_rad: s.bank_rad,
+                });
+                break;
+            }
+        }
+    }
+
+    /// The flight, with its last point.
+    fn finish(mut self) -> Flight {
+        self.flight
+            .track
+            .push(point(&self.s, self.guidance.phase()));
+        self.flight.margin_m = self.guidance.margin_m();
+        self.flight.end_t_s = self.s.t_s;
+        self.flight
+    }
 }
 
 fn point(s: &GliderState, phase: Phase) -> TrackPoint {
@@ -539,22 +646,35 @@ pub fn trimmed_flight(
     pattern: Pattern,
     wind: [f64; 2],
 ) -> (Pattern, Flight) {
-    let fly = |p: &Pattern| {
-        fly_steady_pattern(
+    let t_max_s = start.t_s + setup.max_glide_time_s;
+    let record_every_s = setup.record_every_s;
+    let steady = |f: &mut FastTime, keep: Option<&mut BeforeApproach>| {
+        let mut plant = |_, _, _| WindSample {
+            ne_mps: wind,
+            up_mps: 0.0,
+        };
+        f.run(
             setup,
-            start,
-            p,
-            wind,
-            setup.max_glide_time_s,
-            setup.record_every_s,
-        )
+            &mut |_| wind,
+            &mut plant,
+            t_max_s,
+            record_every_s,
+            keep,
+        );
     };
-    let with_trim = |trim_m: f64| {
+    let mut fast = FastTime::new(setup, start, pattern.clone(), t_max_s, record_every_s);
+    let mut keep = fast.before_approach();
+    steady(&mut fast, Some(&mut keep));
+    let first = fast.finish();
+    // Another trim changes nothing before the approach: the same flight is
+    // resumed there, and only the approach is flown again.
+    let fly_trimmed = |trim_m: f64| {
         let mut p = pattern.clone();
-        p.guidance.set_downwind_trim(trim_m.clamp(0.0, TRIM_MAX_M));
-        p
+        p.guidance.set_downwind_trim(trim_m);
+        let mut f = keep.resume(&first, trim_m);
+        steady(&mut f, None);
+        (p, f.finish())
     };
-    let first = fly(&pattern);
     let target_m = setup.guidance.touchdown_frac * first.geometry.runway.length_m;
     let miss = |f: &Flight| f.touchdown.map(|t| t.along_m - target_m);
     let trim_0 = pattern.guidance.downwind_trim_m();
@@ -563,35 +683,29 @@ pub fn trimmed_flight(
     };
     let g = &first.geometry;
     let gain = g.final_slope / (g.final_slope + g.downwind_slope).max(1e-6);
-    let second = with_trim(trim_0 + miss_0 * gain);
-    let trim_1 = second.guidance.downwind_trim_m();
+    let trim_1 = (trim_0 + miss_0 * gain).clamp(0.0, TRIM_MAX_M);
     // Within the tolerance, past the base turn, or a short touchdown with
     // the leg already at its own length (the same trim: the same flight).
     if miss_0.abs() <= TRIM_TOLERANCE_M || !pattern.guidance.trim_pending() || trim_1 == trim_0 {
         return (pattern, first);
     }
-    let flown = fly(&second);
-    let second = (second, flown);
+    let second = fly_trimmed(trim_1);
     let Some(miss_1) = miss(&second.1) else {
         return (pattern, first);
     };
-    let (mut best, best_miss_m) = if miss_1.abs() < miss_0.abs() {
-        (second, miss_1)
-    } else {
-        ((pattern.clone(), first), miss_0)
-    };
+    let best_miss_m = miss_1.abs().min(miss_0.abs());
     // The gain is a small-angle estimate: one secant step between the two
     // flights corrects what it got wrong (a test asks for the aimed point
     // within 60 m in a wind 7 m/s off the one the pattern was placed in).
     let slope = (miss_1 - miss_0) / (trim_1 - trim_0);
-    if best_miss_m.abs() > TRIM_TOLERANCE_M && (trim_1 - trim_0).abs() > 1.0 && slope < -0.1 {
-        let third = with_trim(trim_1 - miss_1 / slope);
-        let flown = fly(&third);
-        if miss(&flown).is_some_and(|m| m.abs() < best_miss_m.abs()) {
-            best = (third, flown);
-        }
+    let third = (best_miss_m > TRIM_TOLERANCE_M && (trim_1 - trim_0).abs() > 1.0 && slope < -0.1)
+        .then(|| fly_trimmed((trim_1 - miss_1 / slope).clamp(0.0, TRIM_MAX_M)))
+        .filter(|t| miss(&t.1).is_some_and(|m| m.abs() < best_miss_m));
+    match third {
+        Some(third) => third,
+        None if miss_1.abs() < miss_0.abs() => second,
+        None => (pattern, first),
     }
-    best
 }
 
 /// Evaluates one site from `start` in the steady `wind` (north/east, m/s).
