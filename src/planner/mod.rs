@@ -148,14 +148,7 @@ pub fn fly_pattern(
     record_every_s: f64,
 ) -> Flight {
     let mut fast = FastTime::new(setup, start, pattern, t_max_s, record_every_s);
-    fast.run(
-        setup,
-        wind_estimate,
-        plant_wind,
-        t_max_s,
-        record_every_s,
-        None,
-    );
+    fast.run(setup, wind_estimate, plant_wind, None);
     fast.finish()
 }
 
@@ -168,6 +161,8 @@ struct FastTime {
     follower: PathFollower,
     flight: Flight,
     next_record: f64,
+    t_max_s: f64,
+    record_every_s: f64,
 }
 
 /// A flight as it was at the last step before its approach began, where a
@@ -228,6 +223,8 @@ impl FastTime {
             guidance,
             follower,
             flight,
+            t_max_s,
+            record_every_s,
         }
     }
 
@@ -243,7 +240,7 @@ impl FastTime {
                     phases: Vec::new(),
                     ..self.flight
                 },
-                next_record: self.next_record,
+                ..*self
             },
             track_len: self.flight.track.len(),
             phases_len: self.flight.phases.len(),
@@ -257,8 +254,6 @@ impl FastTime {
         setup: &Setup,
         wind_estimate: &mut dyn FnMut(f64) -> [f64; 2],
         plant_wind: &mut dyn FnMut(f64, f64, f64) -> WindSample,
-        t_max_s: f64,
-        record_every_s: f64,
         mut before_approach: Option<&mut BeforeApproach>,
     ) {
         let glider = &setup.glider;
@@ -272,7 +267,7 @@ impl FastTime {
                 .max(setup.step_s),
         );
         let runway = self.flight.geometry.runway;
-        while self.s.t_s < t_max_s {
+        while self.s.t_s < self.t_max_s {
             if let Some(keep) = before_approach.as_deref_mut() {
                 if self.guidance.phase() < Phase::Approach {
                     *keep = self.before_approach();
@@ -284,6 +279,8 @@ impl FastTime {
                 follower,
                 flight,
                 next_record,
+                record_every_s,
+                ..
             } = self;
             let wind_est = wind_estimate(s.height_m);
             let g = guidance.update(s, wind_est, glider);
@@ -306,7 +303,7 @@ impl FastTime {
             let w = plant_wind(s.t_s, s.height_m, dt);
             if s.t_s >= *next_record {
                 flight.track.push(point(s, g.phase));
-                *next_record += record_every_s;
+                *next_record += *record_every_s;
             }
             model::step_with(glider, f, s, &input, w.ne_mps, w.up_mps);
             if s.height_m - runway.height_m > 10.0 {
@@ -653,14 +650,7 @@ pub fn trimmed_flight(
             ne_mps: wind,
             up_mps: 0.0,
         };
-        f.run(
-            setup,
-            &mut |_| wind,
-            &mut plant,
-            t_max_s,
-            record_every_s,
-            keep,
-        );
+        f.run(setup, &mut |_| wind, &mut plant, keep);
     };
     let mut fast = FastTime::new(setup, start, pattern.clone(), t_max_s, record_every_s);
     let mut keep = fast.before_approach();
