@@ -45,6 +45,9 @@ pub struct CampaignArgs {
     /// Fly only these case indices (empty: all `n`), to re-fly the failures
     /// a summary lists without flying the rest.
     pub only: Vec<usize>,
+    /// Also write each case's [flight log](crate::flightlog) (10 Hz) to
+    /// `<out>/logs/campaign-NNN.csv`.
+    pub flight_logs: bool,
 }
 
 /// One flown scenario.
@@ -122,6 +125,9 @@ pub fn random_scenario(index: usize, seed: u64, aircraft: &str) -> String {
 /// Under the output directory: each case's scenario file and its events.
 const SCENARIOS_DIR: &str = "scenarios";
 const EVENTS_DIR: &str = "events";
+const LOGS_DIR: &str = "logs";
+/// The flight logs' period, s.
+const LOG_PERIOD_S: f64 = 0.1;
 
 /// Flies one case.
 fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
@@ -138,7 +144,10 @@ fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
     let sites = SiteSet::load(&file).map_err(|e| e.to_string())?;
     let stall = profile.engine_out.stall_speed_mps;
     let session = Session::with_aircraft(p, profile.clone(), Some(sites));
-    let mut opts = BridgeOptions::default();
+    let mut opts = BridgeOptions {
+        log_period_s: args.flight_logs.then_some(LOG_PERIOD_S),
+        ..BridgeOptions::default()
+    };
     let bridge = match &args.backend {
         Backend::Builtin => Bridge::new(scenario.clone(), profile, &opts),
         Backend::Jsbsim { python, turbulence } => {
@@ -147,6 +156,14 @@ fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
         }
     };
     let run = inprocess::fly(bridge, session);
+    if args.flight_logs {
+        let log_file = args
+            .out_dir
+            .join(LOGS_DIR)
+            .join(format!("campaign-{index:03}.csv"));
+        std::fs::write(&log_file, crate::flightlog::to_csv(&run.log))
+            .map_err(|e| format!("cannot write {}: {e}", log_file.display()))?;
+    }
     let events: String = run
         .events
         .iter()
@@ -254,7 +271,11 @@ pub fn wilson(k: usize, n: usize) -> (f64, f64) {
 /// A case that cannot be set up (bad parameters, no JSBSim), or an
 /// unwritable output directory.
 pub fn run(args: &CampaignArgs) -> Result<Vec<CaseResult>, String> {
-    for dir in [SCENARIOS_DIR, EVENTS_DIR] {
+    let logs = args.flight_logs.then_some(LOGS_DIR);
+    for dir in [Some(SCENARIOS_DIR), Some(EVENTS_DIR), logs]
+        .into_iter()
+        .flatten()
+    {
         std::fs::create_dir_all(args.out_dir.join(dir)).map_err(|e| e.to_string())?;
     }
     let done = AtomicUsize::new(0);

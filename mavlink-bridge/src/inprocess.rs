@@ -33,6 +33,8 @@ pub struct LoopRun {
     pub session: Session,
     /// What the daemon's frame decoder threw away.
     pub link_in: masc::link::FrameStats,
+    /// The bridge's flight log (empty unless its options asked for one).
+    pub log: Vec<crate::flightlog::LogRow>,
 }
 
 impl LoopRun {
@@ -181,6 +183,7 @@ pub fn fly_with(mut bridge: Bridge, mut session: Session, fault: &mut dyn LinkFa
         stopped_at_s,
         session,
         link_in: to_daemon.stats(),
+        log: std::mem::take(&mut bridge.log),
     }
 }
 

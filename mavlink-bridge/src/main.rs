@@ -51,6 +51,10 @@ struct Args {
     /// in the scenario's local frame.
     #[arg(long)]
     track: Option<PathBuf>,
+    /// Write the flight log (truth and the autopilot's demand, 10 Hz) as
+    /// CSV here; the columns are in `mavlink_bridge::flightlog::CSV_HEADER`.
+    #[arg(long)]
+    flight_log: Option<PathBuf>,
     /// X-Plane's UDP address (default 127.0.0.1:49000).
     #[arg(long)]
     xplane: Option<String>,
@@ -136,6 +140,7 @@ fn run(args: Args) -> Result<(), String> {
         airspeed_min_mps: args.airspeed_min,
         stall_prevention: !args.no_stall_prevention,
         jsbsim_turbulence: args.jsbsim_turbulence,
+        log_period_s: args.flight_log.as_ref().map(|_| 0.1),
         ..BridgeOptions::default()
     };
     let bridge = match args.sim {
@@ -156,7 +161,11 @@ fn run(args: Args) -> Result<(), String> {
         .enable_all()
         .build()
         .map_err(|e| format!("cannot start the runtime: {e}"))?;
-    let (report, track) = rt.block_on(fly(bridge, &args))?;
+    let (report, track, log) = rt.block_on(fly(bridge, &args))?;
+    if let Some(p) = &args.flight_log {
+        std::fs::write(p, mavlink_bridge::flightlog::to_csv(&log))
+            .map_err(|e| format!("cannot write {}: {e}", p.display()))?;
+    }
     if let Some(p) = &args.track {
         let mut csv = String::from("t_s,north_m,east_m,height_m\n");
         for [t, n, e, h] in track {
@@ -175,7 +184,14 @@ fn run(args: Args) -> Result<(), String> {
 async fn fly(
     mut bridge: Bridge,
     args: &Args,
-) -> Result<(masc::report::RunReport, Vec<[f64; 4]>), String> {
+) -> Result<
+    (
+        masc::report::RunReport,
+        Vec<[f64; 4]>,
+        Vec<mavlink_bridge::flightlog::LogRow>,
+    ),
+    String,
+> {
     let backoff = Backoff {
         min: Duration::from_millis(100),
         max: Duration::from_secs(2),
@@ -244,5 +260,9 @@ async fn fly(
     tokio::time::sleep(Duration::from_millis(100)).await;
     let r = bridge.report();
     tracing::info!(outcome = ?r.outcome, site = ?r.site, "run complete");
-    Ok((r, std::mem::take(&mut bridge.track)))
+    Ok((
+        r,
+        std::mem::take(&mut bridge.track),
+        std::mem::take(&mut bridge.log),
+    ))
 }

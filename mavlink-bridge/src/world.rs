@@ -16,6 +16,7 @@ use masc::units::wrap_pi;
 use mavlink::dialects::ardupilotmega::{MavSeverity, HOME_POSITION_DATA, STATUSTEXT_DATA};
 
 use crate::face::{Face, FaceConfig, FaceKind, Published};
+use crate::flightlog::LogRow;
 use crate::plant::{Builtin, Plant, Truth, STEP_S};
 
 /// Options beyond the scenario.
@@ -33,6 +34,9 @@ pub struct BridgeOptions {
     pub rc5_high_at_s: Option<f64>,
     /// Whose turbulence the JSBSim backend flies in.
     pub jsbsim_turbulence: JsbsimTurbulence,
+    /// Keep a [flight log](crate::flightlog) row this often (simulated s);
+    /// `None`: no log.
+    pub log_period_s: Option<f64>,
 }
 
 /// The JSBSim backend's turbulence: JSBSim's own Milspec model (the
@@ -57,6 +61,7 @@ impl Default for BridgeOptions {
             ack_without_switch: false,
             rc5_high_at_s: None,
             jsbsim_turbulence: JsbsimTurbulence::default(),
+            log_period_s: None,
         }
     }
 }
@@ -89,6 +94,9 @@ pub struct Bridge {
     finished: bool,
     /// Truth samples for plots and tests: (t, north, east, height), 1 Hz.
     pub track: Vec<[f64; 4]>,
+    log_period_s: Option<f64>,
+    /// The flight log, when `BridgeOptions::log_period_s` asks for one.
+    pub log: Vec<LogRow>,
 }
 
 impl Bridge {
@@ -246,6 +254,8 @@ impl Bridge {
             report,
             finished: false,
             track: Vec::new(),
+            log_period_s: opts.log_period_s.filter(|p| *p > 0.0),
+            log: Vec::new(),
             scenario,
             profile,
         }
@@ -368,6 +378,17 @@ impl Bridge {
                 .push([self.t_s, truth.north_m, truth.east_m, truth.height_m]);
         }
         let ground = self.ground_height_m(truth.north_m, truth.east_m);
+        if let Some(period) = self.log_period_s {
+            if ((self.t_s / period).floor() - (t / period).floor()) >= 1.0 || self.log.is_empty() {
+                self.log.push(LogRow {
+                    t_s: self.t_s,
+                    mode: self.face.mode_name(),
+                    truth,
+                    height_agl_m: truth.height_m - ground,
+                    demand,
+                });
+            }
+        }
         if self.failed {
             let r = &mut self.report;
             if truth.height_m - ground > 10.0 {

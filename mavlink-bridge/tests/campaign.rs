@@ -18,6 +18,7 @@ fn a_seeded_campaign_flies_summarises_and_plots() {
         params: root.join("params/masc.toml"),
         out_dir: out.clone(),
         only: Vec::new(),
+        flight_logs: true,
     };
     let r = campaign::run(&args).expect("campaign");
     assert_eq!(r.len(), 8);
@@ -44,5 +45,37 @@ fn a_seeded_campaign_flies_summarises_and_plots() {
     );
     for f in ["touchdowns.svg", "prediction.svg", "results.json"] {
         assert!(out.join(f).metadata().unwrap().len() > 500, "{f}");
+    }
+    // Each case's flight log: 10 Hz rows, and the largest bank it shows
+    // after the failure is the one the case reports.
+    for c in &r {
+        let log = out.join(format!("logs/campaign-{:03}.csv", c.index));
+        let text = std::fs::read_to_string(&log).unwrap();
+        let mut lines = text.lines();
+        assert_eq!(lines.next(), Some(mavlink_bridge::flightlog::CSV_HEADER));
+        let failure_s = masc::params::Scenario::load(&c.scenario_file)
+            .unwrap()
+            .failure
+            .at_s;
+        let rows: Vec<Vec<f64>> = lines
+            .map(|l| {
+                l.split(',')
+                    .map(|f| f.parse().unwrap_or(f64::NAN))
+                    .collect()
+            })
+            .collect();
+        let dt = rows[11][0] - rows[10][0];
+        assert!((dt - 0.1).abs() < 1e-6, "case {}: period {dt}", c.index);
+        let max_bank = rows
+            .iter()
+            .filter(|r| r[0] > failure_s + 0.1)
+            .map(|r| r[9].abs())
+            .fold(0.0, f64::max);
+        assert!(
+            (max_bank - c.max_bank_deg).abs() < 0.5,
+            "case {}: log {max_bank}°, report {}°",
+            c.index,
+            c.max_bank_deg
+        );
     }
 }

@@ -37,6 +37,8 @@ struct Flown {
     snapshot: Value,
     /// The daemon's peak resident memory, kB (VmHWM, read before it stops).
     masc_peak_rss_kb: u64,
+    /// The bridge's `--flight-log` CSV.
+    flight_log: String,
 }
 
 /// Something that talks to the daemon's port while the bridge flies; it
@@ -104,6 +106,8 @@ fn fly_sim_with(
         .args(bridge_args)
         .arg("--report")
         .arg(&report)
+        .arg("--flight-log")
+        .arg(dir.join("flight.csv"))
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .output()
@@ -132,6 +136,7 @@ fn fly_sim_with(
         tlog_dir: dir.join("tlog"),
         snapshot,
         masc_peak_rss_kb,
+        flight_log: std::fs::read_to_string(dir.join("flight.csv")).unwrap_or_default(),
     }
 }
 
@@ -266,6 +271,18 @@ fn px4_face_over_udp_takes_offboard_and_lands() {
         f.report, f.bridge_stderr
     );
     assert!(k.iter().any(|x| x == "takeover"), "{k:?}");
+    // The bridge's flight log: 10 Hz from the start to the touchdown, the
+    // OFFBOARD part with the daemon's attitude targets in it.
+    let mut lines = f.flight_log.lines();
+    assert_eq!(lines.next(), Some(mavlink_bridge::flightlog::CSV_HEADER));
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    let t_end: f64 = rows.last().unwrap()[0].parse().unwrap();
+    let touchdown = f.report["touchdown"]["t_s"].as_f64().unwrap();
+    assert!((t_end - touchdown).abs() <= 0.1, "{t_end} vs {touchdown}");
+    assert!(rows.len() as f64 >= 9.0 * t_end, "{} rows", rows.len());
+    assert!(rows
+        .iter()
+        .any(|r| r[1] == "OFFBOARD" && r[17] == "attitude" && !r[16].is_empty()));
 }
 
 #[test]

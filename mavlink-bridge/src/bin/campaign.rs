@@ -44,6 +44,10 @@ struct Args {
     /// campaign of this seed, its events in <out>/events/.
     #[arg(long = "case")]
     cases: Vec<usize>,
+    /// Also write each case's flight log (truth and autopilot demand,
+    /// 10 Hz) to <out>/logs/campaign-NNN.csv.
+    #[arg(long)]
+    flight_logs: bool,
 }
 
 fn main() -> ExitCode {
@@ -61,6 +65,7 @@ fn main() -> ExitCode {
         params: a.params,
         out_dir: a.out.clone(),
         only: a.cases,
+        flight_logs: a.flight_logs,
     };
     match campaign::run(&args) {
         Ok(results) => {
