@@ -22,7 +22,7 @@ pub struct LogRow {
 /// The CSV header of [`to_csv`]; units in the names, angles in degrees.
 pub const CSV_HEADER: &str = "t_s,mode,north_m,east_m,height_m,height_agl_m,airspeed_mps,\
 true_airspeed_mps,vel_down_mps,roll_deg,pitch_deg,yaw_deg,wind_north_mps,wind_east_mps,\
-rpm,bank_sp_deg,pitch_sp_deg,pitch_demand,throttle_frac";
+wind_up_mps,rpm,bank_sp_deg,pitch_sp_deg,pitch_demand,throttle_frac";
 
 /// The rows as CSV. `pitch_sp_deg` is empty when the autopilot holds its
 /// own pitch (`pitch_demand` says which: attitude, hold_height, glide).
@@ -41,7 +41,7 @@ pub fn to_csv(rows: &[LogRow]) -> String {
         };
         let _ = writeln!(
             csv,
-            "{:.2},{},{:.2},{:.2},{:.2},{:.2},{:.2},{:.2},{:.2},{:.2},{:.2},{:.2},{:.2},{:.2},{:.0},{:.2},{},{},{:.3}",
+            "{:.2},{},{:.2},{:.2},{:.2},{:.2},{:.2},{:.2},{:.2},{:.2},{:.2},{:.2},{:.2},{:.2},{:.2},{:.0},{:.2},{},{},{:.3}",
             r.t_s,
             r.mode,
             t.north_m,
@@ -56,6 +56,7 @@ pub fn to_csv(rows: &[LogRow]) -> String {
             t.yaw_rad.to_degrees(),
             t.wind_ne_mps[0],
             t.wind_ne_mps[1],
+            t.wind_up_mps,
             t.rpm,
             r.demand.bank_sp_rad.to_degrees(),
             pitch_sp,

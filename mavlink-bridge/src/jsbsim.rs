@@ -214,6 +214,7 @@ impl Jsbsim {
                 rpm: 0.0,
                 accel_x_mps2: 0.0,
                 wind_ne_mps: start.wind_ne_mps,
+                wind_up_mps: 0.0,
             },
             wow: false,
             beta_rad: 0.0,
@@ -332,6 +333,7 @@ impl Jsbsim {
             accel_x_mps2: v[16],
             // What the air did: the wind given plus JSBSim's turbulence.
             wind_ne_mps: [wind_ned[0] + v[20], wind_ned[1] + v[21]],
+            wind_up_mps: -(wind_ned[2] + v[22]),
         };
         self.wow = v[17] > 0.5;
         self.beta_rad = v[19];

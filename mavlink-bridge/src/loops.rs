@@ -13,10 +13,22 @@ use crate::plant::{Demand, PitchDemand};
 /// Gains of the bridge's attitude loops for the c172p (normalised surface
 /// per radian, per rad/s).
 /// Roll: bank error → roll-rate target (1/s), limited (rad/s) as ArduPlane's
-/// roll controller limits it; rate error → aileron (per rad/s).
+/// roll controller limits it (the angle gain is ArduPlane's default time
+/// constant, 0.5 s); rate error → aileron (per rad/s), plus its integral
+/// (per rad) as ArduPlane's RLL_RATE_I, integrated only within
+/// [`ROLL_INTEGRAL_BAND_RAD`] of the target so a rate-limited roll-in does
+/// not wind it up. Measured on 100 campaign cases in Milspec turbulence
+/// (seed 1): with rate gain 1.5 and no integral the c172p held 1.5–2° past
+/// a steady 30° target and gusts took it to 34.5° (37 of 58 cases past
+/// 31°); an integral alone wound up and overshot (51); the integral in the
+/// band with rate gain 4: 2 cases, 31.3° at most.
 pub const ROLL_ANGLE_K: f64 = 2.0;
 pub const ROLL_RATE_MAX_RADPS: f64 = 0.35;
-pub const ROLL_RATE_K: f64 = 1.5;
+pub const ROLL_RATE_K: f64 = 4.0;
+pub const ROLL_RATE_KI: f64 = 5.0;
+/// The integral's share of the aileron, at most (ArduPlane's RLL_RATE_IMAX).
+pub const ROLL_INTEGRAL_MAX: f64 = 0.3;
+pub const ROLL_INTEGRAL_BAND_RAD: f64 = 4.0 * std::f64::consts::PI / 180.0;
 pub const PITCH_KP: f64 = 3.0;
 pub const PITCH_KI: f64 = 1.0;
 pub const PITCH_KD: f64 = 1.2;
@@ -52,6 +64,7 @@ pub struct AttitudeLoops {
     best_glide_mps: f64,
     best_glide_pitch_rad: f64,
     pitch_integral: f64,
+    roll_integral: f64,
     hold_height_m: Option<f64>,
 }
 
@@ -63,6 +76,7 @@ impl AttitudeLoops {
             best_glide_mps: profile.engine_out.best_glide_airspeed_mps,
             best_glide_pitch_rad: profile.engine_out.best_glide_pitch_deg.to_radians(),
             pitch_integral: 0.0,
+            roll_integral: 0.0,
             hold_height_m: None,
         }
     }
@@ -94,7 +108,12 @@ impl AttitudeLoops {
         let [p, q, r] = t.rates_radps;
         let rate_sp = (ROLL_ANGLE_K * (d.bank_sp_rad - t.roll_rad))
             .clamp(-ROLL_RATE_MAX_RADPS, ROLL_RATE_MAX_RADPS);
-        let aileron = (ROLL_RATE_K * (rate_sp - p)).clamp(-1.0, 1.0);
+        let rate_err = rate_sp - p;
+        if (d.bank_sp_rad - t.roll_rad).abs() < ROLL_INTEGRAL_BAND_RAD {
+            self.roll_integral = (self.roll_integral + ROLL_RATE_KI * rate_err * dt_s)
+                .clamp(-ROLL_INTEGRAL_MAX, ROLL_INTEGRAL_MAX);
+        }
+        let aileron = (ROLL_RATE_K * rate_err + self.roll_integral).clamp(-1.0, 1.0);
         let e = pitch_sp - t.pitch_rad;
         if e.abs() < 0.3 {
             self.pitch_integral = (self.pitch_integral + e * dt_s).clamp(-0.3, 0.3);

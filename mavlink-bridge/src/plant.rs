@@ -54,6 +54,8 @@ pub struct Truth {
     pub accel_x_mps2: f64,
     /// The wind the aircraft flies in (mean + turbulence), north/east.
     pub wind_ne_mps: [f64; 2],
+    /// ... and its vertical part, up positive.
+    pub wind_up_mps: f64,
 }
 
 /// A simulated airframe.
@@ -107,7 +109,7 @@ pub struct Builtin {
     best_glide_lift_alpha_rad: f64,
     prev_yaw_rad: f64,
     yaw_rate_radps: f64,
-    wind_ne_mps: [f64; 2],
+    wind: WindSample,
 }
 
 /// The plant's own step, s (50 Hz, like ArduPlane's fast loop).
@@ -155,7 +157,7 @@ impl Builtin {
             best_glide_lift_alpha_rad: profile.engine_out.best_glide_lift_alpha_deg.to_radians(),
             prev_yaw_rad: start.heading_rad,
             yaw_rate_radps: 0.0,
-            wind_ne_mps: [0.0, 0.0],
+            wind: WindSample::default(),
             s: start,
             glider,
         }
@@ -218,7 +220,7 @@ impl Plant for Builtin {
     }
 
     fn step(&mut self, d: &Demand, wind: WindSample, dt_s: f64) {
-        self.wind_ne_mps = wind.ne_mps;
+        self.wind = wind;
         // Roll: dead time, then the model's lag.
         self.roll_delay.push_back(d.bank_sp_rad);
         let bank_sp = if self.roll_delay.len() > self.roll_delay_steps {
@@ -335,7 +337,8 @@ impl Plant for Builtin {
             true_airspeed_mps: self.glider.tas(s.airspeed_mps, s.height_m),
             rpm: self.rpm,
             accel_x_mps2: self.accel_x_mps2,
-            wind_ne_mps: self.wind_ne_mps,
+            wind_ne_mps: self.wind.ne_mps,
+            wind_up_mps: self.wind.up_mps,
         }
     }
 }

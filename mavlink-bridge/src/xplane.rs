@@ -179,6 +179,7 @@ impl Xplane {
                 rpm: 0.0,
                 accel_x_mps2: 0.0,
                 wind_ne_mps: [0.0, 0.0],
+                wind_up_mps: 0.0,
             },
             wind_ne_mps: [0.0, 0.0],
             packets_in: 0,
@@ -252,6 +253,8 @@ impl Xplane {
             // g_axil is the load along the body, forward positive.
             accel_x_mps2: v[15] * G_MPS2,
             wind_ne_mps: self.wind_ne_mps,
+            // Only the horizontal wind is written to X-Plane.
+            wind_up_mps: 0.0,
         };
     }
 }

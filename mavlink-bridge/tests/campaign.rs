@@ -57,6 +57,10 @@ fn a_seeded_campaign_flies_summarises_and_plots() {
             .unwrap()
             .failure
             .at_s;
+        let roll = mavlink_bridge::flightlog::CSV_HEADER
+            .split(',')
+            .position(|c| c == "roll_deg")
+            .unwrap();
         let rows: Vec<Vec<f64>> = lines
             .map(|l| {
                 l.split(',')
@@ -69,7 +73,7 @@ fn a_seeded_campaign_flies_summarises_and_plots() {
         let max_bank = rows
             .iter()
             .filter(|r| r[0] > failure_s + 0.1)
-            .map(|r| r[9].abs())
+            .map(|r| r[roll].abs())
             .fold(0.0, f64::max);
         assert!(
             (max_bank - c.max_bank_deg).abs() < 0.5,

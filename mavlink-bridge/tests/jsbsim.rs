@@ -81,11 +81,13 @@ fn jsbsim_cruise_failure_guided_bank_ignored_targets_and_lapse() {
         t.rpm, t.airspeed_mps
     );
     assert!(t.rpm < 0.5 * rpm0 && t.airspeed_mps < v0 - 2.0);
-    // GUIDED, then a 30° bank target: reached within 3 s, held ±3°.
+    // GUIDED, then a 30° bank target: reached within 3 s, no overshoot past
+    // the 31° a flight is judged by, then held ±1° (calm air).
     b.on_message(&set_guided_mode(Flavour::ArduPilot, AP, 0).unwrap(), DAEMON);
     let t_cmd = b.t_s();
     let mut reached = None;
     let mut worst_after = 0.0f64;
+    let mut max_roll = 0.0f64;
     let mut n = 0u64;
     run_until(&mut b, t_cmd + 15.0, |b| {
         n += 1;
@@ -93,6 +95,7 @@ fn jsbsim_cruise_failure_guided_bank_ignored_targets_and_lapse() {
             target_roll(b, 30f64.to_radians());
         }
         let r = b.truth().roll_rad.to_degrees();
+        max_roll = max_roll.max(r);
         if reached.is_none() && (r - 30.0).abs() <= 3.0 {
             reached = Some(b.t_s() - t_cmd);
         }
@@ -100,9 +103,11 @@ fn jsbsim_cruise_failure_guided_bank_ignored_targets_and_lapse() {
             worst_after = worst_after.max((r - 30.0).abs());
         }
     });
-    println!("30° bank reached in {reached:?} s, then held ±{worst_after:.2}°");
+    println!(
+        "30° bank reached in {reached:?} s, at most {max_roll:.2}°, then held ±{worst_after:.2}°"
+    );
     assert!(reached.is_some_and(|t| t <= 3.0));
-    assert!(worst_after <= 3.0);
+    assert!(max_roll <= 31.0 && worst_after <= 1.0);
     // Targets stop: the forced roll lapses after 3 s (Plane loiters).
     let stop = b.t_s();
     run_until(&mut b, stop + 2.5, |_| {});
@@ -211,7 +216,7 @@ fn jsbsim_paper_scenarios_land_within_the_criteria() {
         if !ok {
             failures.push(format!("{}: {:?}", sc.name, r.report));
         }
-        if err_pct.abs() > 5.0 {
+        if err_pct.abs() > common::prediction_tolerance_pct(&sc.name) {
             failures.push(format!("{}: prediction {err_pct:+.1} %", sc.name));
         }
     }

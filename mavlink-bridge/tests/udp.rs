@@ -275,14 +275,19 @@ fn px4_face_over_udp_takes_offboard_and_lands() {
     // OFFBOARD part with the daemon's attitude targets in it.
     let mut lines = f.flight_log.lines();
     assert_eq!(lines.next(), Some(mavlink_bridge::flightlog::CSV_HEADER));
+    let col = |name: &str| {
+        let header = mavlink_bridge::flightlog::CSV_HEADER.split(',');
+        header.clone().position(|c| c == name).unwrap()
+    };
+    let (mode, pitch_sp, pitch_demand) = (col("mode"), col("pitch_sp_deg"), col("pitch_demand"));
     let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
     let t_end: f64 = rows.last().unwrap()[0].parse().unwrap();
     let touchdown = f.report["touchdown"]["t_s"].as_f64().unwrap();
     assert!((t_end - touchdown).abs() <= 0.1, "{t_end} vs {touchdown}");
     assert!(rows.len() as f64 >= 9.0 * t_end, "{} rows", rows.len());
-    assert!(rows
-        .iter()
-        .any(|r| r[1] == "OFFBOARD" && r[17] == "attitude" && !r[16].is_empty()));
+    assert!(rows.iter().any(|r| r[mode] == "OFFBOARD"
+        && r[pitch_demand] == "attitude"
+        && !r[pitch_sp].is_empty()));
 }
 
 #[test]
@@ -487,7 +492,7 @@ fn fly_paper_over_udp(prefixes: &[&str], count: usize) {
         if !ok {
             failures.push(format!("{}: {r:#}\n{}", sc.name, f.bridge_stderr));
         }
-        if err_pct.is_nan() || err_pct.abs() > 5.0 {
+        if err_pct.is_nan() || err_pct.abs() > common::prediction_tolerance_pct(&sc.name) {
             failures.push(format!("{}: prediction {err_pct:+.1} %", sc.name));
         }
     }

@@ -324,7 +324,16 @@ pub struct Guidance {
     /// comes at the aimed fraction of the runway although the slopes were
     /// computed once, in the wind of the moment (two-way adaptation).
     downwind_trim_m: f64,
+    /// Where the downwind leg began: (distance along it, energy height), m.
+    /// The leg's length then follows the height actually lost on it (see
+    /// [`Guidance::downwind_length_m`]).
+    downwind_entry: Option<(f64, f64)>,
 }
+
+/// The downwind leg never grows past its planned length by more than this,
+/// m: the energy correction lengthens a leg when the air rose, within reach
+/// of the runway.
+const DOWNWIND_STRETCH_MAX_M: f64 = 3000.0;
 
 /// Airspeed schedule: best glide, plus half the headwind (speed to fly for
 /// range), within [V*, 1.3 V*].
@@ -357,6 +366,31 @@ impl Guidance {
             decided_this_pass: false,
             margin_m: None,
             downwind_trim_m: 0.0,
+            downwind_entry: None,
+        }
+    }
+
+    /// The downwind leg's length now: the planned one (with the trim), less
+    /// what the aircraft lost on the leg beyond the planned slope, in leg
+    /// length that buys that height back (each metre of downwind not flown
+    /// saves it twice: out, and back on the final). The air's vertical
+    /// motion is what no plan knows: in JSBSim's Milspec turbulence at
+    /// severity 3 the mean vertical wind over 50 s ranged −1.8…+2.2 m/s
+    /// (a glider sinks 3.7), and a fixed pattern landed up to 2.5 km short
+    /// or 1 km long. In still air the lost height is the planned one and
+    /// the leg is the planned length.
+    pub fn downwind_length_m(&self, planned_m: f64, along_m: f64, h_energy_m: f64) -> f64 {
+        let g = &self.geometry;
+        let Some((along_0, h_0)) = self.downwind_entry else {
+            return planned_m;
+        };
+        let expected = h_0 - (along_m - along_0).max(0.0) * g.downwind_slope;
+        let per_m = g.downwind_slope + g.final_slope;
+        let corrected = planned_m + (h_energy_m - expected) / per_m.max(1e-3);
+        if corrected.is_finite() {
+            corrected.clamp(0.0, planned_m + DOWNWIND_STRETCH_MAX_M)
+        } else {
+            planned_m
         }
     }
 
@@ -488,15 +522,21 @@ impl Guidance {
         }
 
         // Legs of the approach.
+        let mut downwind_now_m = 0.0;
         if self.phase >= Phase::Approach {
             match self.leg {
                 Leg::Downwind { length_m } => {
-                    let length_m = (length_m + self.downwind_trim_m).max(0.0);
+                    let planned = (length_m + self.downwind_trim_m).max(0.0);
                     let along = (p - g.downwind_start_ne_m).dot(&(-dir));
-                    if along >= length_m {
+                    self.downwind_entry.get_or_insert((along, h_energy));
+                    downwind_now_m = self.downwind_length_m(planned, along, h_energy);
+                    if along >= downwind_now_m {
+                        // The base turn begins abeam of here (a leg cut
+                        // short by sinking air turns at once).
+                        let at = along.max(0.0);
                         self.leg = Leg::Base {
-                            center_ne_m: g.loiter_center_ne_m - length_m * dir,
-                            final_start_ne_m: g.approach_start_ne_m - length_m * dir,
+                            center_ne_m: g.loiter_center_ne_m - at * dir,
+                            final_start_ne_m: g.approach_start_ne_m - at * dir,
                         };
                     }
                 }
@@ -559,8 +599,8 @@ impl Guidance {
                         to_go,
                     )
                 }
-                (_, Leg::Downwind { length_m }) => {
-                    let length_m = (length_m + self.downwind_trim_m).max(0.0);
+                (_, Leg::Downwind { .. }) => {
+                    let length_m = downwind_now_m;
                     let end = g.downwind_start_ne_m - length_m * dir;
                     let c = carrot::line(p, g.downwind_start_ne_m, end, self.cfg.lookahead_m);
                     let to_go = (end - p).norm()

@@ -241,3 +241,84 @@ fn degenerate_inputs_give_finite_outputs() {
         );
     }
 }
+
+#[test]
+fn the_downwind_leg_follows_the_height_actually_lost_on_it() {
+    let g = glider();
+    let start = at(-8000.0, 3000.0, 2500.0, 0.0);
+    let geo = LandingGeometry::new(runway(), &start, [0.0, 0.0], &g, &cfg());
+    let near = at(
+        geo.loiter_center_ne_m.x - geo.loiter_radius_m,
+        geo.loiter_center_ne_m.y,
+        2000.0,
+        0.0,
+    );
+    let u2 = geo.downwind_start_ne_m;
+    let south = std::f64::consts::PI;
+    let h0 = geo.cutoff_height_m + 100.0;
+    let planned = 100.0 / (geo.final_slope + geo.downwind_slope);
+    // Given a guidance that began the downwind leg at U' with 100 m to spare.
+    let on_downwind = || {
+        let mut gd = Guidance::new(geo, &start, cfg());
+        gd.update(&near, [0.0, 0.0], &g);
+        gd.update(&at(u2.x, u2.y, h0, south), [0.0, 0.0], &g);
+        assert!(matches!(gd.leg(), Leg::Downwind { .. }));
+        gd
+    };
+    let along = 0.6 * planned;
+    let height_on_slope = h0 - along * geo.downwind_slope;
+    // When the aircraft is 60 % along and has lost what the slope says,
+    // then the leg goes on to its planned length.
+    let mut still = on_downwind();
+    still.update(
+        &at(u2.x - along, u2.y, height_on_slope, south),
+        [0.0; 2],
+        &g,
+    );
+    assert!(
+        matches!(still.leg(), Leg::Downwind { .. }),
+        "{:?}",
+        still.leg()
+    );
+    // When it has lost 60 m more (sinking air), then the base turn begins
+    // at once, abeam of where it is.
+    let mut sunk = on_downwind();
+    sunk.update(
+        &at(u2.x - along, u2.y, height_on_slope - 60.0, south),
+        [0.0; 2],
+        &g,
+    );
+    match sunk.leg() {
+        Leg::Base { center_ne_m, .. } => {
+            let abeam = geo.loiter_center_ne_m - along * runway().dir();
+            assert!((center_ne_m - abeam).norm() < 1e-6, "{center_ne_m:?}");
+        }
+        other => panic!("expected the base turn, got {other:?}"),
+    }
+    // When it has lost 40 m less (rising air), then the leg is stretched by
+    // the length that flies those 40 m off: past the planned end it goes on.
+    let mut lifted = on_downwind();
+    let stretch = 40.0 / (geo.final_slope + geo.downwind_slope);
+    let beyond = planned + 0.5 * stretch;
+    lifted.update(
+        &at(
+            u2.x - beyond,
+            u2.y,
+            h0 - beyond * geo.downwind_slope + 40.0,
+            south,
+        ),
+        [0.0; 2],
+        &g,
+    );
+    assert!(
+        matches!(lifted.leg(), Leg::Downwind { .. }),
+        "{:?}",
+        lifted.leg()
+    );
+    let corrected =
+        lifted.downwind_length_m(planned, beyond, h0 - beyond * geo.downwind_slope + 40.0);
+    assert!(
+        (corrected - (planned + stretch)).abs() < 1e-6,
+        "{corrected}"
+    );
+}

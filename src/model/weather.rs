@@ -70,7 +70,7 @@ pub struct WindField {
 }
 
 /// One sample of the wind: air-mass velocity.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct WindSample {
     pub ne_mps: [f64; 2],
     pub up_mps: f64,
