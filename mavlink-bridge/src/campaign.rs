@@ -56,6 +56,9 @@ pub struct CaseResult {
     pub index: usize,
     pub seed: u64,
     pub scenario_file: PathBuf,
+    /// The scenario's weather: turbulence, %, and steady wind, kt.
+    pub turbulence_pct: f64,
+    pub wind_kts: f64,
     /// Some site was feasible at the failure.
     pub any_feasible: bool,
     /// The site chosen at the failure was predicted feasible.
@@ -228,6 +231,8 @@ fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
         index,
         seed,
         scenario_file: file,
+        turbulence_pct: scenario.weather.turbulence_pct,
+        wind_kts: scenario.weather.wind_speed_kts,
         any_feasible,
         chosen_feasible,
         intended,
@@ -250,6 +255,64 @@ fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
         success: why_not.is_empty(),
         why_not: (!why_not.is_empty()).then(|| why_not.join("; ")),
     })
+}
+
+/// A row of the weather table: its name, the bin [lo, hi) and what is binned.
+type WeatherBin = (&'static str, f64, f64, fn(&CaseResult) -> f64);
+
+/// Success among the cases with a feasible site, by turbulence and by
+/// wind: where the system stops coping.
+fn by_weather(reachable: &[&CaseResult]) -> String {
+    let mut s = String::from(
+        "**Success by weather** (cases with a feasible site):\n\n| weather | successes | rate |\n|---|---|---|\n",
+    );
+    let bins: [WeatherBin; 6] = [
+        ("turbulence 0–10 %", 0.0, 10.0, |c| c.turbulence_pct),
+        ("turbulence 10–20 %", 10.0, 20.0, |c| c.turbulence_pct),
+        ("turbulence ≥ 20 %", 20.0, f64::INFINITY, |c| {
+            c.turbulence_pct
+        }),
+        ("wind 0–10 kt", 0.0, 10.0, |c| c.wind_kts),
+        ("wind 10–20 kt", 10.0, 20.0, |c| c.wind_kts),
+        ("wind ≥ 20 kt", 20.0, f64::INFINITY, |c| c.wind_kts),
+    ];
+    for (name, lo, hi, of) in bins {
+        let in_bin: Vec<&&CaseResult> = reachable
+            .iter()
+            .filter(|c| (lo..hi).contains(&of(c)))
+            .collect();
+        let k = in_bin.iter().filter(|c| c.success).count();
+        let _ = writeln!(
+            s,
+            "| {name} | {k}/{} | {} |",
+            in_bin.len(),
+            pct(k as f64 / in_bin.len().max(1) as f64)
+        );
+    }
+    s.push('\n');
+    s
+}
+
+/// How many of the cases with a feasible site failed each criterion (a
+/// case may fail several).
+fn failure_reasons(reachable: &[&CaseResult]) -> String {
+    let mut counts: Vec<(String, usize)> = Vec::new();
+    for c in reachable {
+        for why in c.why_not.iter().flat_map(|w| w.split("; ")) {
+            let kind = why.split_whitespace().next().unwrap_or(why).to_string();
+            match counts.iter_mut().find(|(k, _)| *k == kind) {
+                Some((_, n)) => *n += 1,
+                None => counts.push((kind, 1)),
+            }
+        }
+    }
+    counts.sort_by(|a, b| b.1.cmp(&a.1).then_with(|| a.0.cmp(&b.0)));
+    let mut s = String::from("**Why the others failed** (cases with a feasible site; a case may fail several criteria):\n\n| criterion | cases |\n|---|---|\n");
+    for (kind, n) in counts {
+        let _ = writeln!(s, "| {kind} | {n} |");
+    }
+    s.push('\n');
+    s
 }
 
 /// Wilson score interval for `k` successes in `n`, 95 %.
@@ -424,6 +487,8 @@ fn summary(args: &CampaignArgs, r: &[CaseResult], wall_s: f64) -> String {
         quantile(det, 1.0)
     );
     let _ = writeln!(s, "Plots: `touchdowns.svg` (along/across the runway), `prediction.svg` (error distribution).\n");
+    s.push_str(&by_weather(&reachable));
+    s.push_str(&failure_reasons(&reachable));
     let mut worst: Vec<&CaseResult> = r.iter().filter(|c| !c.success).collect();
     worst.sort_by(|a, b| a.any_feasible.cmp(&b.any_feasible).reverse());
     let sim = match &args.backend {

@@ -43,6 +43,23 @@ fn a_seeded_campaign_flies_summarises_and_plots() {
         summary.contains("**Success**") && summary.contains("Wilson"),
         "{summary}"
     );
+    // By weather: the turbulence rows and the wind rows each share out all
+    // the cases with a feasible site and all their successes.
+    let feasible: Vec<_> = r.iter().filter(|c| c.any_feasible).collect();
+    let ok = feasible.iter().filter(|c| c.success).count();
+    for group in ["| turbulence", "| wind"] {
+        let (k, n) = summary
+            .lines()
+            .filter(|l| l.starts_with(group))
+            .map(|l| {
+                let cell = l.split('|').nth(2).unwrap().trim();
+                let (k, n) = cell.split_once('/').unwrap();
+                (k.parse::<usize>().unwrap(), n.parse::<usize>().unwrap())
+            })
+            .fold((0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+        assert_eq!((k, n), (ok, feasible.len()), "{group}:\n{summary}");
+    }
+    assert!(summary.contains("**Why the others failed**"), "{summary}");
     for f in ["touchdowns.svg", "prediction.svg", "results.json"] {
         assert!(out.join(f).metadata().unwrap().len() > 500, "{f}");
     }
