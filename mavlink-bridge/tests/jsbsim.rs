@@ -391,3 +391,76 @@ fn jsbsim_partial_failure_keeps_the_engine_turning_at_reduced_power() {
     );
     assert!(after.airspeed_mps < before.airspeed_mps - 2.0);
 }
+
+/// Feasibility truth on scenarios of our own (params/scenarios/feasibility/):
+/// every site flown in turn, pinned, on JSBSim, against the planner's verdict
+/// at the failure. A site the planner calls feasible must land; a site it
+/// calls short by more than 500 m must not. Sites refused only by the
+/// arrival-margin rule (reachable, but with less than the minimum to spare)
+/// or short by less are counted in the matrix, not asserted: that is where
+/// the margin is meant to err.
+///
+/// Not run by default: it finds two planner errors not fixed yet (measured:
+/// three-sites-wind/downwind called short by 3708 m at the failure, then
+/// landed 268 m along; three-sites-wind/south called feasible with 832 m to
+/// spare, then crashed 7 m short of the threshold). Run it with
+/// `cargo test -p mavlink-bridge --test jsbsim -- --ignored own_multi`.
+#[test]
+#[ignore = "finds two known planner errors (the validation issue); run with --ignored"]
+fn jsbsim_feasibility_truth_on_our_own_multi_site_scenarios() {
+    let mut matrix = [[0u32; 2]; 2]; // [predicted feasible?][landed?]
+    let mut wrong = Vec::new();
+    for scenario in [
+        "params/scenarios/feasibility/four-sites-calm.toml",
+        "params/scenarios/feasibility/three-sites-wind.toml",
+    ] {
+        let sc = Scenario::load(&root().join(scenario)).unwrap();
+        for site in sc.sites() {
+            let name = site.name.clone();
+            let r = fly_jsbsim_with(
+                scenario,
+                &[("executive.pin_site".into(), name.clone())],
+                JsbsimTurbulence::default(),
+            );
+            let sel = r
+                .events
+                .iter()
+                .find(|e| e.event == "site_selected")
+                .unwrap();
+            assert_eq!(sel.detail["site"], name.as_str(), "pinned");
+            let verdict = sel.detail["sites"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .find(|s| s["site"] == name.as_str())
+                .unwrap()
+                .clone();
+            let predicted = verdict["feasible"] == true;
+            let landed = r.report.outcome == masc::report::Outcome::Landed
+                && r.report.site.as_deref() == Some(name.as_str());
+            let reason = verdict["reason"].as_str().unwrap_or("").to_string();
+            println!(
+                "{}/{name}: predicted feasible {predicted} ({reason}), landed {landed} ({:?} {:?} along {:?})",
+                sc.name,
+                r.report.outcome,
+                r.report.site,
+                r.report.touchdown.map(|t| t.along_m as i64),
+            );
+            matrix[usize::from(!predicted)][usize::from(!landed)] += 1;
+            let short_m = reason
+                .strip_prefix("lands short by ")
+                .and_then(|s| s.trim_end_matches(" m").parse::<f64>().ok());
+            if (predicted && !landed) || (landed && short_m.is_some_and(|m| m > 500.0)) {
+                wrong.push(format!(
+                    "{}/{name}: predicted {predicted} ({reason}), landed {landed}",
+                    sc.name
+                ));
+            }
+        }
+    }
+    println!(
+        "predicted feasible: landed {} / not {}; predicted infeasible: landed {} / not {}",
+        matrix[0][0], matrix[0][1], matrix[1][0], matrix[1][1]
+    );
+    assert!(wrong.is_empty(), "{wrong:#?}");
+}
