@@ -24,6 +24,11 @@ pub const CSV_HEADER: &str = "t_s,mode,north_m,east_m,height_m,height_agl_m,airs
 true_airspeed_mps,vel_down_mps,roll_deg,pitch_deg,yaw_deg,wind_north_mps,wind_east_mps,\
 wind_up_mps,rpm,bank_sp_deg,pitch_sp_deg,pitch_demand,throttle_frac";
 
+/// Where column `name` of [`CSV_HEADER`] is, counting from 0.
+pub fn column(name: &str) -> Option<usize> {
+    CSV_HEADER.split(',').position(|c| c == name)
+}
+
 /// The rows as CSV. `pitch_sp_deg` is empty when the autopilot holds its
 /// own pitch (`pitch_demand` says which: attitude, hold_height, glide).
 pub fn to_csv(rows: &[LogRow]) -> String {

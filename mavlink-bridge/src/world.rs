@@ -359,7 +359,7 @@ impl Bridge {
         self.plant.step(&demand, wind, STEP_S);
         self.t_s = t + STEP_S;
         let truth = self.plant.truth();
-        if ((self.t_s / 10.0).floor() - (t / 10.0).floor()) >= 1.0 {
+        if crossed(t, self.t_s, 10.0) {
             // The truth every 10 s of simulated time (RUST_LOG=debug).
             tracing::debug!(
                 t_s = self.t_s,
@@ -373,13 +373,13 @@ impl Bridge {
                 "truth"
             );
         }
-        if ((self.t_s / 1.0).floor() - (t / 1.0).floor()) >= 1.0 || self.track.is_empty() {
+        if crossed(t, self.t_s, 1.0) || self.track.is_empty() {
             self.track
                 .push([self.t_s, truth.north_m, truth.east_m, truth.height_m]);
         }
         let ground = self.ground_height_m(truth.north_m, truth.east_m);
         if let Some(period) = self.log_period_s {
-            if ((self.t_s / period).floor() - (t / period).floor()) >= 1.0 || self.log.is_empty() {
+            if crossed(t, self.t_s, period) || self.log.is_empty() {
                 self.log.push(LogRow {
                     t_s: self.t_s,
                     mode: self.face.mode_name(),
@@ -461,4 +461,10 @@ impl Bridge {
             accel_x_mps2: t.accel_x_mps2 + n(NOISE_ACCEL_MPS2),
         }
     }
+}
+
+/// Whether a step from `from_s` to `to_s` crossed a multiple of `period_s`
+/// (the 10 s debug line, the 1 Hz track, the flight log).
+fn crossed(from_s: f64, to_s: f64, period_s: f64) -> bool {
+    (to_s / period_s).floor() - (from_s / period_s).floor() >= 1.0
 }

@@ -74,10 +74,7 @@ fn a_seeded_campaign_flies_summarises_and_plots() {
             .unwrap()
             .failure
             .at_s;
-        let roll = mavlink_bridge::flightlog::CSV_HEADER
-            .split(',')
-            .position(|c| c == "roll_deg")
-            .unwrap();
+        let roll = mavlink_bridge::flightlog::column("roll_deg").unwrap();
         let rows: Vec<Vec<f64>> = lines
             .map(|l| {
                 l.split(',')

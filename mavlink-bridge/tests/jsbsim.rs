@@ -223,6 +223,45 @@ fn jsbsim_paper_scenarios_land_within_the_criteria() {
     assert!(failures.is_empty(), "{failures:#?}");
 }
 
+/// One site flown pinned: the run, the planner's verdict on it at the
+/// failure, and whether the aircraft landed on it.
+struct Pinned {
+    run: mavlink_bridge::inprocess::LoopRun,
+    verdict: serde_json::Value,
+    predicted: bool,
+    landed: bool,
+}
+
+/// Flies `scenario` on JSBSim with `site` pinned (`executive.pin_site`).
+fn fly_pinned(scenario: &str, site: &str) -> Pinned {
+    let run = fly_jsbsim_with(
+        scenario,
+        &[("executive.pin_site".into(), site.into())],
+        JsbsimTurbulence::default(),
+    );
+    let sel = run
+        .events
+        .iter()
+        .find(|e| e.event == "site_selected")
+        .unwrap();
+    assert_eq!(sel.detail["site"], site, "pinned");
+    let verdict = sel.detail["sites"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["site"] == site)
+        .unwrap()
+        .clone();
+    let landed = run.report.outcome == masc::report::Outcome::Landed
+        && run.report.site.as_deref() == Some(site);
+    Pinned {
+        predicted: verdict["feasible"] == true,
+        verdict,
+        landed,
+        run,
+    }
+}
+
 /// (site, predicted landing time if feasible, flown time if landed), s.
 type SiteTimes = (&'static str, Option<f64>, Option<f64>);
 
@@ -234,26 +273,12 @@ fn jsbsim_feasibility_truth_on_the_papers_four_sites() {
     let mut matrix = [[0u32; 2]; 2]; // [predicted feasible?][landed?]
     let mut times: Vec<SiteTimes> = Vec::new();
     for site in ["site1", "site2", "site3", "site4"] {
-        let r = fly_jsbsim_with(
-            scenario,
-            &[("executive.pin_site".into(), site.into())],
-            JsbsimTurbulence::default(),
-        );
-        let sel = r
-            .events
-            .iter()
-            .find(|e| e.event == "site_selected")
-            .unwrap();
-        let predicted = sel.detail["sites"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|s| s["site"] == site)
-            .map(|s| s["feasible"] == true)
-            .unwrap();
-        assert_eq!(sel.detail["site"], site, "pinned");
-        let landed = r.report.outcome == masc::report::Outcome::Landed
-            && r.report.site.as_deref() == Some(site);
+        let Pinned {
+            run: r,
+            predicted,
+            landed,
+            ..
+        } = fly_pinned(scenario, site);
         let td = r.report.touchdown;
         let (predicted_s, flown_s) = r.landing_times_s();
         println!(
@@ -417,27 +442,12 @@ fn jsbsim_feasibility_truth_on_our_own_multi_site_scenarios() {
         let sc = Scenario::load(&root().join(scenario)).unwrap();
         for site in sc.sites() {
             let name = site.name.clone();
-            let r = fly_jsbsim_with(
-                scenario,
-                &[("executive.pin_site".into(), name.clone())],
-                JsbsimTurbulence::default(),
-            );
-            let sel = r
-                .events
-                .iter()
-                .find(|e| e.event == "site_selected")
-                .unwrap();
-            assert_eq!(sel.detail["site"], name.as_str(), "pinned");
-            let verdict = sel.detail["sites"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .find(|s| s["site"] == name.as_str())
-                .unwrap()
-                .clone();
-            let predicted = verdict["feasible"] == true;
-            let landed = r.report.outcome == masc::report::Outcome::Landed
-                && r.report.site.as_deref() == Some(name.as_str());
+            let Pinned {
+                run: r,
+                verdict,
+                predicted,
+                landed,
+            } = fly_pinned(scenario, &name);
             let reason = verdict["reason"].as_str().unwrap_or("").to_string();
             println!(
                 "{}/{name}: predicted feasible {predicted} ({reason}), landed {landed} ({:?} {:?} along {:?})",

@@ -275,10 +275,7 @@ fn px4_face_over_udp_takes_offboard_and_lands() {
     // OFFBOARD part with the daemon's attitude targets in it.
     let mut lines = f.flight_log.lines();
     assert_eq!(lines.next(), Some(mavlink_bridge::flightlog::CSV_HEADER));
-    let col = |name: &str| {
-        let header = mavlink_bridge::flightlog::CSV_HEADER.split(',');
-        header.clone().position(|c| c == name).unwrap()
-    };
+    let col = |name: &str| mavlink_bridge::flightlog::column(name).unwrap();
     let (mode, pitch_sp, pitch_demand) = (col("mode"), col("pitch_sp_deg"), col("pitch_demand"));
     let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
     let t_end: f64 = rows.last().unwrap()[0].parse().unwrap();
