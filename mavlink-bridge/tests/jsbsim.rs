@@ -425,13 +425,14 @@ fn jsbsim_partial_failure_keeps_the_engine_turning_at_reduced_power() {
 /// or short by less are counted in the matrix, not asserted: that is where
 /// the margin is meant to err.
 ///
-/// Not run by default: it finds two planner errors not fixed yet (measured:
-/// three-sites-wind/downwind called short by 3708 m at the failure, then
-/// landed 268 m along; three-sites-wind/south called feasible with 832 m to
-/// spare, then crashed 7 m short of the threshold). Run it with
-/// `cargo test -p mavlink-bridge --test jsbsim -- --ignored own_multi`.
+/// It found two planner errors, both in the guidance both flights share:
+/// three-sites-wind/downwind was called short by 3708 m and landed (the
+/// circle's bank feed-forward, applied while entering the circle across it,
+/// flew the fast-time glider through its centre and a lap too many), and
+/// four-sites-calm/edge, short by 2521 m, landed too (an intercept begun
+/// beside the final went back to U, turned round and chased its line away
+/// from the runway). Both are mended; the test guards them.
 #[test]
-#[ignore = "finds two known planner errors (the validation issue); run with --ignored"]
 fn jsbsim_feasibility_truth_on_our_own_multi_site_scenarios() {
     let mut matrix = [[0u32; 2]; 2]; // [predicted feasible?][landed?]
     let mut wrong = Vec::new();

@@ -109,7 +109,14 @@ pub struct PathFollower {
     course: SaturatedPi,
     speed: SaturatedPi,
     flare: SaturatedPi,
+    /// The course error last used, rad (unwrapped past ±π while a large
+    /// turn is under way; see [`PathFollower::course_error`]).
+    last_course_err_rad: f64,
 }
+
+/// A course error this large (rad) keeps the turn direction already taken
+/// when it wraps past ±π.
+const TURN_COMMIT_RAD: f64 = 0.8 * std::f64::consts::PI;
 
 impl PathFollower {
     pub fn new(cfg: ControlConfig) -> Self {
@@ -124,7 +131,31 @@ impl PathFollower {
                 cfg.alpha,
             ),
             cfg,
+            last_course_err_rad: 0.0,
         }
+    }
+
+    /// The course error to steer by. Near ±π the wrapped error flips sign
+    /// with a degree of course, and so did the turn: the glider reversing
+    /// onto a final banked left, then right, then left, and a 0.4 s and a
+    /// 0.1 s fast-time step flew the same pattern to touchdowns 3 km apart.
+    /// A turn already under way is kept until the error is below π again
+    /// (ArduPilot's L1 controller does the same against "indecision").
+    fn course_error(&mut self, course_sp_rad: f64, course_rad: f64) -> f64 {
+        let raw = wrap_pi(course_sp_rad - course_rad);
+        let last = self.last_course_err_rad;
+        let err = if raw.abs() > TURN_COMMIT_RAD
+            && last.abs() > std::f64::consts::FRAC_PI_2
+            && raw.signum() != last.signum()
+        {
+            raw - std::f64::consts::TAU * raw.signum()
+        } else {
+            raw
+        };
+        if err.is_finite() {
+            self.last_course_err_rad = err;
+        }
+        err
     }
 
     /// One control step: `course_rad` over ground, `airspeed_mps` and
@@ -137,8 +168,8 @@ impl PathFollower {
         climb_mps: f64,
         dt_s: f64,
     ) -> AttitudeTarget {
+        let course_err = self.course_error(g.course_sp_rad, course_rad);
         let c = &self.cfg;
-        let course_err = wrap_pi(g.course_sp_rad - course_rad);
         if g.phase == Phase::Flare {
             // Nearly wings level: a few degrees of bank still hold the
             // centreline against gusts. Pitch follows the flare law's vertical
@@ -213,6 +244,53 @@ mod tests {
         );
         let out = pi.update(-0.2, 0.1);
         assert!(out < 0.4, "recovers immediately: {out}");
+    }
+
+    fn follower() -> PathFollower {
+        PathFollower::new(ControlConfig {
+            course_kp: 1.0,
+            course_ki: 0.0,
+            speed_kp: 0.1,
+            speed_ki: 0.0,
+            alpha: 0.2,
+            bank_max_rad: 0.5,
+            pitch_min_rad: -0.3,
+            pitch_max_rad: 0.3,
+            glide_pitch_rad: -0.05,
+            flare_pitch_rad: 0.1,
+        })
+    }
+
+    fn cruise(course_sp_rad: f64) -> GuidanceOutput {
+        GuidanceOutput {
+            phase: Phase::Cruise,
+            course_sp_rad,
+            airspeed_sp_mps: 35.0,
+            bank_ff_rad: 0.0,
+            height_agl_m: 500.0,
+            distance_to_go_m: 1000.0,
+            climb_sp_mps: None,
+            flags: Default::default(),
+        }
+    }
+
+    #[test]
+    fn a_reversal_keeps_the_turn_it_began() {
+        // Given a follower turning left onto a course 170° to its left,
+        let mut f = follower();
+        let deg = |d: f64| d.to_radians();
+        let left = f.update(&cruise(deg(-170.0)), 0.0, 35.0, 0.0, 0.1);
+        assert!(left.roll_sp_rad < 0.0, "{left:?}");
+        // when the wrapped error flips to 175° on the right,
+        // then it goes on turning left;
+        let still = f.update(&cruise(deg(175.0)), 0.0, 35.0, 0.0, 0.1);
+        assert!(still.roll_sp_rad < 0.0, "{still:?}");
+        // and once the error is well inside ±π again, it steers by it.
+        let right = f.update(&cruise(deg(100.0)), 0.0, 35.0, 0.0, 0.1);
+        assert!(right.roll_sp_rad > 0.0, "{right:?}");
+        // A fresh follower given 175° turns right: the shorter way.
+        let fresh = follower().update(&cruise(deg(175.0)), 0.0, 35.0, 0.0, 0.1);
+        assert!(fresh.roll_sp_rad > 0.0, "{fresh:?}");
     }
 
     #[test]

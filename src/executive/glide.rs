@@ -21,7 +21,17 @@ pub struct LiveGlide {
     follower: PathFollower,
     last_step_t_s: f64,
     last: Option<(GuidanceOutput, AttitudeTarget)>,
+    /// Since when the flare has been below the landed height, s.
+    low_since_t_s: Option<f64>,
 }
+
+/// Below the landed height this long, without a break, is a touchdown, s.
+/// A balloon in the flare is not: one seen on the built-in model floated
+/// 3 s between 0.3 and 1.2 m at 37 m/s, and the daemon, having called it
+/// landed at the first 0.3 m, stopped commanding; ArduPlane's attitude
+/// lapse then pitched it 20° down at 1 m (the campaign's "crashed on the
+/// runway" cases).
+pub const LANDED_CONFIRM_S: f64 = 1.0;
 
 /// One step's result.
 #[derive(Debug, Clone, Copy)]
@@ -45,7 +55,34 @@ impl LiveGlide {
             follower,
             last_step_t_s: start.t_s,
             last: None,
+            low_since_t_s: None,
         }
+    }
+
+    /// Whether the aircraft is on the ground at `t_s`: the autopilot says
+    /// so, or the flare has stayed at or below `landed_height_m` above the
+    /// runway for [`LANDED_CONFIRM_S`]. Never before the flare.
+    pub fn touched_down(
+        &mut self,
+        t_s: f64,
+        agl_m: f64,
+        landed_height_m: f64,
+        autopilot_on_ground: bool,
+    ) -> bool {
+        if self.phase() != Phase::Flare {
+            self.low_since_t_s = None;
+            return false;
+        }
+        if autopilot_on_ground {
+            return true;
+        }
+        // NaN (no height) counts as not low.
+        if agl_m.is_nan() || agl_m > landed_height_m {
+            self.low_since_t_s = None;
+            return false;
+        }
+        let since = *self.low_since_t_s.get_or_insert(t_s);
+        t_s - since >= LANDED_CONFIRM_S
     }
 
     pub fn phase(&self) -> Phase {
@@ -107,5 +144,75 @@ impl LiveGlide {
             target,
             phase_change: (g.phase != before).then_some((before, g.phase)),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::guidance::Runway;
+    use crate::params::{AircraftProfile, DaemonParams};
+    use crate::planner::{self, Candidate};
+    use nalgebra::Vector2;
+
+    fn setup() -> Setup {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+        let p = DaemonParams::load(&root.join("params/masc.toml"), &[]).unwrap();
+        let profile = AircraftProfile::load(&p.aircraft_path()).unwrap();
+        Setup::engine_out(&p, &profile, 0.0)
+    }
+
+    /// On the final of a northbound runway at the origin, `agl_m` up.
+    fn on_final(agl_m: f64, t_s: f64) -> GliderState {
+        GliderState {
+            t_s,
+            north_m: -200.0,
+            east_m: 0.0,
+            height_m: agl_m,
+            heading_rad: 0.0,
+            bank_rad: 0.0,
+            airspeed_mps: 30.0,
+            climb_mps: -1.0,
+            vel_ne_mps: [30.0, 0.0],
+        }
+    }
+
+    #[test]
+    fn a_balloon_in_the_flare_is_not_a_touchdown() {
+        // Given a live glide in its flare,
+        let setup = setup();
+        let site = Candidate {
+            name: "rwy".into(),
+            runway: Runway {
+                threshold_ne_m: Vector2::new(0.0, 0.0),
+                height_m: 0.0,
+                heading_rad: 0.0,
+                length_m: 1000.0,
+                width_m: 30.0,
+            },
+            cost_s: 0.0,
+        };
+        let start = on_final(3.0, 0.0);
+        let judged = planner::evaluate(&setup, &start, [0.0, 0.0], &site);
+        let mut g = LiveGlide::new(&setup, 0, &judged, &start);
+        // (before the flare, not even the autopilot's word counts)
+        assert!(!g.touched_down(0.0, 0.1, 0.3, true));
+        g.step(&setup, &on_final(3.0, 0.1), [0.0, 0.0]).unwrap();
+        assert_eq!(g.phase(), Phase::Flare);
+        // when it floats at 0.2 m, rises to 0.9 m and comes back,
+        let low = 0.3;
+        assert!(!g.touched_down(1.0, 0.2, low, false));
+        assert!(!g.touched_down(1.9, 0.2, low, false));
+        assert!(!g.touched_down(2.1, 0.9, low, false));
+        assert!(!g.touched_down(2.5, 0.2, low, false));
+        assert!(!g.touched_down(3.4, 0.25, low, false));
+        // then only a second below the landed height without a break is
+        // the touchdown,
+        assert!(g.touched_down(3.5, 0.2, low, false));
+        // and the autopilot's "on ground" is at once.
+        let mut g2 = LiveGlide::new(&setup, 0, &judged, &start);
+        g2.step(&setup, &on_final(3.0, 0.1), [0.0, 0.0]).unwrap();
+        assert!(g2.touched_down(1.0, 0.8, low, true));
+        assert!(!g2.touched_down(1.1, f64::NAN, low, false));
     }
 }

@@ -931,9 +931,15 @@ impl Executive {
         let on_ground = state
             .fresh(&state.landed_state, 2.0)
             .is_some_and(|l| *l == LandedState::OnGround);
-        if step.guidance.phase == Phase::Flare
-            && (step.guidance.height_agl_m <= self.cfg.landed_height_m || on_ground)
-        {
+        let touched_down = self.glide.as_mut().is_some_and(|g| {
+            g.touched_down(
+                t_s,
+                step.guidance.height_agl_m,
+                self.cfg.landed_height_m,
+                on_ground,
+            )
+        });
+        if touched_down {
             self.landed(&s, step.guidance.height_agl_m);
             return;
         }

@@ -13,7 +13,7 @@ use serde::Serialize;
 
 use crate::model::flare_climb_mps;
 use crate::model::{GliderParams, GliderState};
-use crate::units::{wrap_2pi, G_MPS2};
+use crate::units::{wrap_2pi, wrap_pi, G_MPS2};
 use carrot::{unit, Carrot};
 
 /// The flight phases, in the only order they may be entered.
@@ -234,6 +234,34 @@ impl LandingGeometry {
         wrap_2pi(self.turn_sign * cw)
     }
 
+    /// Where a straight line from `p` touches the loiter circle so that it
+    /// is flown onto in the turn's direction; the centre when `p` is inside
+    /// the circle or on it. A cruise aimed at the centre met the circle at
+    /// right angles and had to turn 90° against the circle's own turn
+    /// (the carrot law then flew it through the middle); along the tangent
+    /// the loiter begins as a continuation of the cruise.
+    pub fn entry_tangent(&self, p: Vector2<f64>) -> Vector2<f64> {
+        let c = self.loiter_center_ne_m;
+        let r = self.loiter_radius_m;
+        let rel = p - c;
+        let d = rel.norm();
+        if d.is_nan() || d <= 1.05 * r {
+            return c;
+        }
+        let alpha = (r / d).acos();
+        let u = rel / d;
+        let rot =
+            |a: f64| Vector2::new(u.x * a.cos() - u.y * a.sin(), u.x * a.sin() + u.y * a.cos());
+        // Clockwise (turn_sign +1) motion at a point of bearing θ from the
+        // centre heads θ + 90°: (−sin θ, cos θ) in (north, east).
+        let cw = |t: Vector2<f64>| Vector2::new(-(t.y - c.y), t.x - c.x);
+        [alpha, -alpha]
+            .map(|a| c + r * rot(a))
+            .into_iter()
+            .find(|t| self.turn_sign * (t - p).dot(&cw(*t)) > 0.0)
+            .unwrap_or(c)
+    }
+
     /// Arc from `p` to the downwind start U' on the loiter circle.
     pub fn arc_to_downwind(&self, p: Vector2<f64>) -> f64 {
         self.arc(self.loiter_center_ne_m, p, self.downwind_start_ne_m)
@@ -314,6 +342,10 @@ pub struct Guidance {
     leg: Leg,
     /// Start of the cruise line (where guidance began).
     cruise_from: Vector2<f64>,
+    /// End of the cruise line: where it touches the loiter circle, flown
+    /// onto in the turn's direction (the centre when guidance began inside
+    /// the circle).
+    cruise_to: Vector2<f64>,
     /// The exit decision is taken once per pass of U'.
     decided_this_pass: bool,
     /// Energy surplus at the first loiter entry or direct approach, m.
@@ -363,6 +395,7 @@ impl Guidance {
             cfg,
             phase: Phase::Cruise,
             cruise_from: start.pos_ne_m(),
+            cruise_to: geometry.entry_tangent(start.pos_ne_m()),
             decided_this_pass: false,
             margin_m: None,
             downwind_trim_m: 0.0,
@@ -434,7 +467,28 @@ impl Guidance {
 
     fn start_direct_final(&mut self, from: Vector2<f64>) {
         self.phase = Phase::Approach;
-        self.leg = Leg::Intercept { from_ne_m: from };
+        self.leg = if self.beside_final(from) {
+            Leg::Final {
+                start_ne_m: self.geometry.approach_start_ne_m,
+            }
+        } else {
+            Leg::Intercept { from_ne_m: from }
+        };
+    }
+
+    /// Whether `p` is beside the first half of the final, within two turn
+    /// radii of it: from there the final's own line joins it sooner than U
+    /// does. An aircraft cutting across from the loiter circle (which
+    /// touches the final at U) is there, often heading away from U: going
+    /// back to U cost it a turn of 200° or more and, in fast time, 1 km of
+    /// its glide.
+    fn beside_final(&self, p: Vector2<f64>) -> bool {
+        let g = &self.geometry;
+        let (along, cross) = (
+            (p - g.approach_start_ne_m).dot(&g.runway.dir()),
+            (p - g.approach_start_ne_m).dot(&g.runway.right()),
+        );
+        (0.0..=0.5 * g.final_length_m).contains(&along) && cross.abs() <= 2.0 * g.loiter_radius_m
     }
 
     /// One guidance step from the aircraft state and the wind estimate.
@@ -491,7 +545,13 @@ impl Guidance {
             self.phase = Phase::Flare;
         }
         if self.phase == Phase::Cruise {
-            let near_circle = (p - g.loiter_center_ne_m).norm() <= g.loiter_radius_m + hyst;
+            // At the circle, or at the end of the cruise line (which a gust
+            // can push the aircraft past a little wide of the circle).
+            let line = self.cruise_to - self.cruise_from;
+            let line_done =
+                line.norm() > 1.0 && (p - self.cruise_from).dot(&line) >= line.norm_squared();
+            let near_circle =
+                (p - g.loiter_center_ne_m).norm() <= g.loiter_radius_m + hyst || line_done;
             if h_energy <= need_direct + hyst {
                 // Too low for a pattern: straight for the final.
                 self.margin_m.get_or_insert(h_energy - need_direct);
@@ -553,13 +613,21 @@ impl Guidance {
                     }
                 }
                 Leg::Intercept { from_ne_m } => {
-                    // On to the final once U is abeam or within a look-ahead.
+                    // On to the final once U is abeam or within a look-ahead,
+                    // or the intercept line is flown to its end: an aircraft
+                    // that turned round onto it can pass U wide, and the
+                    // line's carrot runs on past U (it flew away from the
+                    // runway until the ground).
                     let u = g.approach_start_ne_m;
-                    let past_u = (p - u).dot(&dir) >= 0.0
-                        && (p - u).dot(&g.runway.right()).abs() < self.cfg.lookahead_m;
+                    let past_u = self.beside_final(p);
+                    let line = u - from_ne_m;
+                    let line_done = line.norm() >= 1.0
+                        && (p - from_ne_m).dot(&line) / line.norm()
+                            >= line.norm() - self.cfg.lookahead_m;
                     if (u - p).norm() <= self.cfg.lookahead_m
                         || past_u
-                        || (u - from_ne_m).norm() < 1.0
+                        || line_done
+                        || line.norm() < 1.0
                     {
                         self.leg = Leg::Final { start_ne_m: u };
                     }
@@ -577,12 +645,7 @@ impl Guidance {
         let (carrot, bank_ff, airspeed_sp, to_go): (Carrot, f64, f64, f64) =
             match (self.phase, self.leg) {
                 (Phase::Cruise, _) => {
-                    let c = carrot::line(
-                        p,
-                        self.cruise_from,
-                        g.loiter_center_ne_m,
-                        self.cfg.lookahead_m,
-                    );
+                    let c = carrot::line(p, self.cruise_from, self.cruise_to, self.cfg.lookahead_m);
                     let to_go = (g.loiter_center_ne_m - p).norm() + g.final_length_m;
                     (c, 0.0, speed_to_fly(glider, &c, p, wind), to_go)
                 }
@@ -653,6 +716,15 @@ impl Guidance {
         } else {
             g.runway.heading_rad
         };
+        // The circle's bank feed-forward holds a circle the aircraft is
+        // flying along; while it still captures it (heading across it, or
+        // the wrong way) the feed-forward fought the course loop: entering
+        // a clockwise circle heading for its centre, 25° of right bank
+        // against 24° of left from the loop flew it straight through the
+        // middle, where the arc to U' is noise (the fast-time and the live
+        // flight then took different laps). Weighted by the alignment.
+        let align = wrap_pi(course - s.course_rad()).cos().max(0.0);
+        let bank_ff = bank_ff * if align.is_finite() { align } else { 0.0 };
         GuidanceOutput {
             phase: self.phase,
             course_sp_rad: course,

@@ -131,6 +131,109 @@ fn a_high_start_far_away_cruises_then_loiters() {
 }
 
 #[test]
+fn the_cruise_meets_the_circle_on_a_tangent_in_the_turn_direction() {
+    let g = glider();
+    for (n, e) in [(-8000.0, 3000.0), (-6000.0, -4000.0), (4000.0, 6000.0)] {
+        // Given the aircraft far from the circle,
+        let start = at(n, e, 2500.0, 0.0);
+        let geo = LandingGeometry::new(runway(), &start, [0.0, 0.0], &g, &cfg());
+        let (c, r) = (geo.loiter_center_ne_m, geo.loiter_radius_m);
+        // when the cruise's end is placed, then it is on the circle,
+        let t = geo.entry_tangent(start.pos_ne_m());
+        assert!(((t - c).norm() - r).abs() < 1e-6, "{t:?}");
+        // the line to it touches the circle there (perpendicular radius),
+        let arrive = t - start.pos_ne_m();
+        assert!(arrive.dot(&(t - c)).abs() < 1e-6 * arrive.norm() * r);
+        // and it arrives turning the circle's way (clockwise: the radius
+        // turns right of the arrival direction).
+        let cross = arrive.x * (t - c).y - arrive.y * (t - c).x;
+        assert!(geo.turn_sign * cross < 0.0, "{cross} {}", geo.turn_sign);
+    }
+    // Inside the circle there is no tangent: the centre.
+    let start = at(-8000.0, 3000.0, 2500.0, 0.0);
+    let geo = LandingGeometry::new(runway(), &start, [0.0, 0.0], &g, &cfg());
+    let c = geo.loiter_center_ne_m;
+    let inside = c + Vector2::new(0.5 * geo.loiter_radius_m, 0.0);
+    assert_eq!(geo.entry_tangent(inside), c);
+}
+
+#[test]
+fn entering_the_circle_across_it_leaves_the_turn_to_the_course_loop() {
+    // Given a clockwise circle entered at its west point,
+    let g = glider();
+    let start = at(-8000.0, 3000.0, 2500.0, 0.0);
+    let geo = LandingGeometry::new(runway(), &start, [0.0, 0.0], &g, &cfg());
+    let west = |heading_rad: f64| {
+        at(
+            geo.loiter_center_ne_m.x,
+            geo.loiter_center_ne_m.y - geo.loiter_radius_m,
+            2000.0,
+            heading_rad,
+        )
+    };
+    let ff = |heading_rad: f64| {
+        let mut gd = Guidance::new(geo, &start, cfg());
+        let out = gd.update(&west(heading_rad), [0.0, 0.0], &g);
+        assert_eq!(out.phase, Phase::Loiter);
+        (out.bank_ff_rad, out.course_sp_rad)
+    };
+    // when it flies along the circle (north), then nearly the full
+    // feed-forward (the carrot leads it by λ);
+    let (along, course_along) = ff(0.0);
+    assert!(along > 0.2, "{along}");
+    // heading for the centre (east), then only the share of it that the
+    // course error's cosine leaves (the loop asks for a left turn here);
+    let (across, course_sp) = ff(std::f64::consts::FRAC_PI_2);
+    let share = wrap_pi(course_sp - std::f64::consts::FRAC_PI_2)
+        .cos()
+        .max(0.0);
+    let share_along = wrap_pi(course_along).cos();
+    assert!(
+        (across / along - share / share_along).abs() < 1e-9,
+        "{across} {along} {share} {share_along}"
+    );
+    assert!(across < 0.5 * along, "{across}");
+    // heading the wrong way round (south), then none.
+    assert_eq!(ff(std::f64::consts::PI).0, 0.0);
+}
+
+#[test]
+fn cutting_across_beside_the_final_joins_the_final_not_its_start() {
+    // Given an aircraft too low for any pattern, beside the final's first
+    // half and past U, heading away from the runway,
+    let g = glider();
+    let start = at(-8000.0, 3000.0, 2500.0, 0.0);
+    let geo = LandingGeometry::new(runway(), &start, [0.0, 0.0], &g, &cfg());
+    let u = geo.approach_start_ne_m;
+    let beside = at(u.x + 300.0, u.y + 400.0, 150.0, std::f64::consts::PI);
+    let mut gd = Guidance::new(geo, &start, cfg());
+    // when guidance cuts to the final, then it takes the final's own line.
+    assert_eq!(gd.update(&beside, [0.0, 0.0], &g).phase, Phase::Approach);
+    assert!(matches!(gd.leg(), Leg::Final { .. }), "{:?}", gd.leg());
+}
+
+#[test]
+fn an_intercept_flown_past_its_end_turns_onto_the_final() {
+    // Given an intercept begun north-east of U, low,
+    let g = glider();
+    let start = at(-8000.0, 3000.0, 2500.0, 0.0);
+    let geo = LandingGeometry::new(runway(), &start, [0.0, 0.0], &g, &cfg());
+    let u = geo.approach_start_ne_m;
+    let from = at(u.x + 1500.0, u.y + 3000.0, 300.0, 0.0);
+    let mut gd = Guidance::new(geo, &start, cfg());
+    gd.update(&from, [0.0, 0.0], &g);
+    assert!(matches!(gd.leg(), Leg::Intercept { .. }), "{:?}", gd.leg());
+    // when the aircraft is 300 m beyond U on the line's extension (more than
+    // a look-ahead from U, behind it, not beside the final),
+    let line = (u - from.pos_ne_m()).normalize();
+    let beyond = u + 300.0 * line;
+    assert!((beyond - u).norm() > cfg().lookahead_m && (beyond - u).dot(&runway().dir()) < 0.0);
+    gd.update(&at(beyond.x, beyond.y, 250.0, 0.0), [0.0, 0.0], &g);
+    // then it is on the final, not chasing the line away from the runway.
+    assert!(matches!(gd.leg(), Leg::Final { .. }), "{:?}", gd.leg());
+}
+
+#[test]
 fn a_low_start_skips_the_loiter() {
     let g = glider();
     // 3 km out, only 350 m up: no pattern, straight for the final.
