@@ -222,6 +222,7 @@ fn wind_samples_at_their_coarser_step_agree_with_the_planner_step() {
             }
         }
     }
+    println!("wind samples: {agree} of {total} agree with the planner step");
     assert!(
         agree as f64 >= 0.9 * total as f64,
         "{agree} of {total} agree"

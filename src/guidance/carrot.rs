@@ -90,25 +90,33 @@ pub fn line(p: Vector2<f64>, w_i: Vector2<f64>, w_next: Vector2<f64>, delta_m: f
 /// θ_l = atan2(p − O), s = O + r (cos(θ_l + λ), sin(θ_l + λ)), χ_d = atan2(s − p).
 pub fn circle(p: Vector2<f64>, o: Vector2<f64>, r_m: f64, lambda_rad: f64) -> Carrot {
     let rel = p - o;
-    let degenerate = rel.norm() < DEGENERATE_M || r_m < DEGENERATE_M;
+    let d = rel.norm();
+    let degenerate = d < DEGENERATE_M || r_m < DEGENERATE_M;
     // At the centre every direction is as good: pick north, flag it.
-    let theta_l = if rel.norm() < DEGENERATE_M {
-        0.0
+    let radial = if d < DEGENERATE_M {
+        Vector2::new(1.0, 0.0)
     } else {
-        bearing(rel)
+        rel / d
     };
     let r = r_m.max(DEGENERATE_M);
-    let carrot = o + r * unit(theta_l + lambda_rad);
+    // unit(θ_l + λ) as the radial unit vector turned by λ: the same point
+    // without an atan2 and a sincos per step.
+    let (sin_l, cos_l) = lambda_rad.sin_cos();
+    let turned = Vector2::new(
+        radial.x * cos_l - radial.y * sin_l,
+        radial.x * sin_l + radial.y * cos_l,
+    );
+    let carrot = o + r * turned;
     let to = carrot - p;
     Carrot {
         course_sp_rad: if to.norm() < DEGENERATE_M {
-            wrap_pi(theta_l + lambda_rad.signum() * std::f64::consts::FRAC_PI_2)
+            wrap_pi(bearing(radial) + lambda_rad.signum() * std::f64::consts::FRAC_PI_2)
         } else {
             bearing(to)
         },
         carrot_ne_m: carrot,
         along_m: 0.0,
-        cross_m: rel.norm() - r,
+        cross_m: d - r,
         degenerate,
     }
 }

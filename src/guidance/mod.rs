@@ -530,15 +530,19 @@ impl Guidance {
         let h_energy = h + ((v_now * v_now - v_tas * v_tas) / (2.0 * G_MPS2)).clamp(-50.0, 500.0);
         let hyst = self.cfg.hysteresis_m;
         let dir = g.runway.dir();
-        let to_start = g.approach_start_ne_m - p;
-        let cruise_dir = if to_start.norm() > 1.0 {
-            to_start / to_start.norm()
-        } else {
-            dir
+        // Height needed to glide straight to U and down the final; only
+        // the cruise and the loiter ask (computed when they do).
+        let need_direct = || {
+            let to_start = g.approach_start_ne_m - p;
+            let cruise_dir = if to_start.norm() > 1.0 {
+                to_start / to_start.norm()
+            } else {
+                dir
+            };
+            let (vg_direct, _) = ground_speed_along(cruise_dir, v_tas, wind);
+            let direct_slope = glider.sink_eas_mps(glider.best_glide_mps, 0.0) * k_tas / vg_direct;
+            g.height_needed_direct(p, direct_slope)
         };
-        let (vg_direct, _) = ground_speed_along(cruise_dir, v_tas, wind);
-        let direct_slope = glider.sink_eas_mps(glider.best_glide_mps, 0.0) * k_tas / vg_direct;
-        let need_direct = g.height_needed_direct(p, direct_slope);
 
         // Transitions: forward only, each with its hysteresis band.
         if self.phase < Phase::Flare && agl <= glider.flare_height_m {
@@ -552,6 +556,7 @@ impl Guidance {
                 line.norm() > 1.0 && (p - self.cruise_from).dot(&line) >= line.norm_squared();
             let near_circle =
                 (p - g.loiter_center_ne_m).norm() <= g.loiter_radius_m + hyst || line_done;
+            let need_direct = need_direct();
             if h_energy <= need_direct + hyst {
                 // Too low for a pattern: straight for the final.
                 self.margin_m.get_or_insert(h_energy - need_direct);
@@ -562,14 +567,18 @@ impl Guidance {
                 self.phase = Phase::Loiter;
             }
         }
+        // The arc to U' while loitering, for the exit decision and the
+        // distance to go (one atan2 per step: the planner's hot loop).
+        let mut loiter_arc = None;
         if self.phase == Phase::Loiter {
             let arc = g.arc_to_downwind(p);
+            loiter_arc = Some(arc);
             let need_on_circle = g.height_needed_for_arc(arc);
             let window = (self.cfg.lookahead_m / g.loiter_radius_m).clamp(0.05, 0.5);
             if arc > std::f64::consts::PI {
                 self.decided_this_pass = false;
             }
-            if h + hyst < need_on_circle && h + hyst < need_direct {
+            if h + hyst < need_on_circle && h + hyst < need_direct() {
                 // Cannot afford the way round: cut across to the final.
                 self.start_direct_final(p);
             } else if arc <= window && !self.decided_this_pass {
@@ -652,7 +661,8 @@ impl Guidance {
                 (Phase::Loiter, _) => {
                     let lambda = g.turn_sign * self.cfg.loiter_lead_rad;
                     let c = carrot::circle(p, g.loiter_center_ne_m, g.loiter_radius_m, lambda);
-                    let to_go = g.arc_to_downwind(p) * g.loiter_radius_m
+                    let to_go = loiter_arc.unwrap_or_else(|| g.arc_to_downwind(p))
+                        * g.loiter_radius_m
                         + std::f64::consts::PI * g.loiter_radius_m
                         + g.final_length_m;
                     (
@@ -723,8 +733,26 @@ impl Guidance {
         // against 24° of left from the loop flew it straight through the
         // middle, where the arc to U' is noise (the fast-time and the live
         // flight then took different laps). Weighted by the alignment.
-        let align = wrap_pi(course - s.course_rad()).cos().max(0.0);
-        let bank_ff = bank_ff * if align.is_finite() { align } else { 0.0 };
+        // cos(course error) as the dot product of the carrot direction and
+        // the ground velocity: no trigonometry in the hot loop.
+        let bank_ff = if bank_ff == 0.0 {
+            0.0
+        } else {
+            let to = carrot.carrot_ne_m - p;
+            let v = Vector2::new(s.vel_ne_mps[0], s.vel_ne_mps[1]);
+            let align = if to.norm() > carrot::DEGENERATE_M && v.norm() >= 0.1 {
+                to.dot(&v) / (to.norm() * v.norm())
+            } else {
+                // No carrot direction or no ground velocity: the angles.
+                wrap_pi(course - s.course_rad()).cos()
+            };
+            bank_ff
+                * if align.is_finite() {
+                    align.max(0.0)
+                } else {
+                    0.0
+                }
+        };
         GuidanceOutput {
             phase: self.phase,
             course_sp_rad: course,

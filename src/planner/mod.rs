@@ -20,7 +20,7 @@ use crate::units::wrap_pi;
 pub use setup::Setup;
 
 /// The coarse step is this many fine steps...
-const COARSE_STEP_FACTOR: f64 = 4.0;
+const COARSE_STEP_FACTOR: f64 = 8.0;
 /// ...but never longer than this, s (the bank lag is 1 s or more).
 const COARSE_STEP_MAX_S: f64 = 1.0;
 /// Coarse steps only this far above the runway, m; the flare and the last
@@ -163,7 +163,14 @@ struct FastTime {
     next_record: f64,
     t_max_s: f64,
     record_every_s: f64,
+    /// A flight that only has to say "lands" or "does not" (a wind
+    /// sample) stops as soon as the site is [`beyond_reach`] in this wind
+    /// before its approach.
+    give_up_in_wind: Option<[f64; 2]>,
 }
+
+/// A flight that may give up checks its reach this often, in steps.
+const REACH_CHECK_STEPS: u32 = 20;
 
 /// A flight as it was at the last step before its approach began, where a
 /// flight in steady wind resumes with another downwind trim (the trim is
@@ -225,6 +232,7 @@ impl FastTime {
             flight,
             t_max_s,
             record_every_s,
+            give_up_in_wind: None,
         }
     }
 
@@ -267,7 +275,19 @@ impl FastTime {
                 .max(setup.step_s),
         );
         let runway = self.flight.geometry.runway;
+        let mut steps = 0u32;
         while self.s.t_s < self.t_max_s {
+            steps = steps.wrapping_add(1);
+            // Before the approach the threshold is still ahead; later the
+            // aircraft can be past it, over the runway, and still land.
+            if let Some(w) = self.give_up_in_wind {
+                if steps.is_multiple_of(REACH_CHECK_STEPS)
+                    && self.guidance.phase() < Phase::Approach
+                    && beyond_reach(setup, &self.s, w, &runway)
+                {
+                    break;
+                }
+            }
             if let Some(keep) = before_approach.as_deref_mut() {
                 if self.guidance.phase() < Phase::Approach {
                     *keep = self.before_approach();
@@ -602,7 +622,8 @@ pub fn fly_steady(
     )
 }
 
-/// [`fly_steady`] continuing `pattern`.
+/// [`fly_steady`] continuing `pattern`, for a wind sample: it stops,
+/// without a touchdown, once the site is beyond reach from where it is.
 fn fly_steady_pattern(
     setup: &Setup,
     start: &GliderState,
@@ -615,15 +636,16 @@ fn fly_steady_pattern(
         ne_mps: wind,
         up_mps: 0.0,
     };
-    fly_pattern(
+    let mut fast = FastTime::new(
         setup,
         start,
         pattern.clone(),
-        &mut |_| wind,
-        &mut plant,
         start.t_s + max_s,
         record_every_s,
-    )
+    );
+    fast.give_up_in_wind = Some(wind);
+    fast.run(setup, &mut |_| wind, &mut plant, None);
+    fast.finish()
 }
 
 /// Flies `pattern` in the steady `wind`, and where the touchdown misses the
