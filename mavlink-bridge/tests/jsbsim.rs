@@ -216,7 +216,7 @@ fn jsbsim_paper_scenarios_land_within_the_criteria() {
         if !ok {
             failures.push(format!("{}: {:?}", sc.name, r.report));
         }
-        if err_pct.abs() > common::prediction_tolerance_pct(&sc.name) {
+        if err_pct.abs() > common::PREDICTION_TOLERANCE_PCT {
             failures.push(format!("{}: prediction {err_pct:+.1} %", sc.name));
         }
     }

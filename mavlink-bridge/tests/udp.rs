@@ -489,7 +489,7 @@ fn fly_paper_over_udp(prefixes: &[&str], count: usize) {
         if !ok {
             failures.push(format!("{}: {r:#}\n{}", sc.name, f.bridge_stderr));
         }
-        if err_pct.is_nan() || err_pct.abs() > common::prediction_tolerance_pct(&sc.name) {
+        if err_pct.is_nan() || err_pct.abs() > common::PREDICTION_TOLERANCE_PCT {
             failures.push(format!("{}: prediction {err_pct:+.1} %", sc.name));
         }
     }

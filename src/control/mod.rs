@@ -20,6 +20,19 @@ const FLARE_KP_RAD_PER_MPS: f64 = 0.05;
 /// ... and its integral, rad/(m/s·s).
 const FLARE_KI_RAD_PER_MPS_S: f64 = 0.03;
 
+/// The pitch target stays within this of the glide pitch while the held
+/// airspeed is within [`PITCH_BAND_LIFT_MPS`] of its target, rad (4°).
+pub const PITCH_BAND_RAD: f64 = 4.0 * std::f64::consts::PI / 180.0;
+/// A larger airspeed error (the slow-down after the failure, a wind shear)
+/// gets the whole pitch envelope, m/s.
+pub const PITCH_BAND_LIFT_MPS: f64 = 5.0;
+/// Below this height above the runway (before the flare) the band is not
+/// lifted for speed errors, m...
+pub const SHORT_FINAL_AGL_M: f64 = 40.0;
+/// ... only, anywhere, for an airspeed below this multiple of the stall
+/// speed: then the nose may go down as far as the envelope allows.
+pub const NOSE_DOWN_FREE_BELOW_STALL: f64 = 1.25;
+
 /// One saturated PI channel.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SaturatedPi {
@@ -92,6 +105,7 @@ pub struct ControlConfig {
     /// Pitch attitude at best glide, wings level (the feed-forward).
     pub glide_pitch_rad: f64,
     pub flare_pitch_rad: f64,
+    pub stall_speed_mps: f64,
 }
 
 /// Roll and pitch targets for the autopilot, and the airspeed the pitch loop
@@ -112,7 +126,23 @@ pub struct PathFollower {
     /// The course error last used, rad (unwrapped past ±π while a large
     /// turn is under way; see [`PathFollower::course_error`]).
     last_course_err_rad: f64,
+    /// The airspeed the pitch loop holds, low-passed (m/s; `None` before
+    /// the first step).
+    airspeed_filt_mps: Option<f64>,
 }
+
+/// Time constant of the airspeed the pitch loop sees, s. A gust changes
+/// the airspeed by 10 m/s in two seconds and gives it back in two more;
+/// chased, it pitched a JSBSim c172p 8° up and then 12° down (1.09 × stall
+/// in between, and on short final 9 m/s of sink into the flare). A glider
+/// pilot holds the attitude through a gust and corrects the speed that
+/// stays. The filter is symmetric: answering low speeds at once and high
+/// ones late kept the mean airspeed above the target in turbulence, and
+/// the paper's weather flights landed up to 6 % sooner than predicted.
+pub const AIRSPEED_FILTER_S: f64 = 5.0;
+/// Below this multiple of the stall speed the raw airspeed is used: speed
+/// lost near the stall is never waited for.
+pub const AIRSPEED_RAW_BELOW_STALL: f64 = 1.2;
 
 /// A course error this large (rad) keeps the turn direction already taken
 /// when it wraps past ±π.
@@ -132,6 +162,27 @@ impl PathFollower {
             ),
             cfg,
             last_course_err_rad: 0.0,
+            airspeed_filt_mps: None,
+        }
+    }
+
+    /// The airspeed the pitch loop steers by: low-passed over
+    /// [`AIRSPEED_FILTER_S`]; the raw one when it is lower and near the
+    /// stall.
+    fn held_airspeed_mps(&mut self, airspeed_mps: f64, dt_s: f64) -> f64 {
+        if !airspeed_mps.is_finite() {
+            return self.airspeed_filt_mps.unwrap_or(airspeed_mps);
+        }
+        let k = 1.0 - (-dt_s.max(0.0) / AIRSPEED_FILTER_S).exp();
+        let filt = match self.airspeed_filt_mps {
+            Some(f) if f.is_finite() => f + (airspeed_mps - f) * k,
+            _ => airspeed_mps,
+        };
+        self.airspeed_filt_mps = Some(filt);
+        if airspeed_mps < AIRSPEED_RAW_BELOW_STALL * self.cfg.stall_speed_mps {
+            airspeed_mps.min(filt)
+        } else {
+            filt
         }
     }
 
@@ -169,6 +220,7 @@ impl PathFollower {
         dt_s: f64,
     ) -> AttitudeTarget {
         let course_err = self.course_error(g.course_sp_rad, course_rad);
+        let held_airspeed_mps = self.held_airspeed_mps(airspeed_mps, dt_s);
         let c = &self.cfg;
         if g.phase == Phase::Flare {
             // Nearly wings level: a few degrees of bank still hold the
@@ -193,8 +245,27 @@ impl PathFollower {
         }
         let roll = g.bank_ff_rad + self.course.update(course_err, dt_s);
         // Too fast → pitch up.
-        let speed_err = airspeed_mps - g.airspeed_sp_mps;
-        let pitch = c.glide_pitch_rad + self.speed.update(speed_err, dt_s);
+        let speed_err = held_airspeed_mps - g.airspeed_sp_mps;
+        let mut pitch = c.glide_pitch_rad + self.speed.update(speed_err, dt_s);
+        // A gust (10 m/s in two seconds, and back) had the airspeed loop
+        // pitch 8° up, climb, and then 12° down: 1.09 × stall at the top,
+        // and on short final 9 m/s of sink into the flare (the paper's
+        // weather 4 on JSBSim). Within the band the speed a gust brings is
+        // kept, not traded for a climb and a dive.
+        let held_err_mps = held_airspeed_mps - g.airspeed_sp_mps;
+        let short_final = g.height_agl_m < SHORT_FINAL_AGL_M;
+        let near_stall = airspeed_mps < NOSE_DOWN_FREE_BELOW_STALL * c.stall_speed_mps;
+        let hi = if !short_final && held_err_mps > PITCH_BAND_LIFT_MPS {
+            c.pitch_max_rad
+        } else {
+            c.glide_pitch_rad + PITCH_BAND_RAD
+        };
+        let lo = if near_stall || (!short_final && held_err_mps < -PITCH_BAND_LIFT_MPS) {
+            c.pitch_min_rad
+        } else {
+            c.glide_pitch_rad - PITCH_BAND_RAD
+        };
+        pitch = pitch.clamp(lo, hi);
         let finite_or = |x: f64, d: f64| if x.is_finite() { x } else { d };
         AttitudeTarget {
             roll_sp_rad: finite_or(roll, 0.0).clamp(-c.bank_max_rad, c.bank_max_rad),
@@ -258,6 +329,7 @@ mod tests {
             pitch_max_rad: 0.3,
             glide_pitch_rad: -0.05,
             flare_pitch_rad: 0.1,
+            stall_speed_mps: 25.0,
         })
     }
 
@@ -291,6 +363,54 @@ mod tests {
         // A fresh follower given 175° turns right: the shorter way.
         let fresh = follower().update(&cruise(deg(175.0)), 0.0, 35.0, 0.0, 0.1);
         assert!(fresh.roll_sp_rad > 0.0, "{fresh:?}");
+    }
+
+    #[test]
+    fn a_gust_moves_the_pitch_only_within_a_band() {
+        let band = PITCH_BAND_RAD;
+        let pitch = |agl_m: f64, airspeed_mps: f64| {
+            let mut f = follower();
+            let g = GuidanceOutput {
+                height_agl_m: agl_m,
+                ..cruise(0.0)
+            };
+            f.update(&g, 0.0, airspeed_mps, 0.0, 0.1).pitch_sp_rad
+        };
+        // Given the target 35 m/s and kp 0.1 rad per m/s: 3 m/s over it
+        // asks 0.3 rad, the band gives 4°;
+        assert!((pitch(300.0, 38.0) - (-0.05 + band)).abs() < 1e-12);
+        assert!((pitch(300.0, 32.0) - (-0.05 - band)).abs() < 1e-12);
+        // 8 m/s off the target high up, the whole error is answered;
+        assert!(pitch(300.0, 43.0) > -0.05 + band + 0.1);
+        assert!(pitch(300.0, 27.0) < -0.05 - band - 0.1);
+        // on short final, the band holds even then,
+        assert!((pitch(20.0, 43.0) - (-0.05 + band)).abs() < 1e-12);
+        assert!((pitch(20.0, 32.0) - (-0.05 - band)).abs() < 1e-12);
+        // unless the airspeed is near the stall: then the nose goes down.
+        assert!(pitch(20.0, 30.0) < -0.05 - band - 0.1);
+    }
+
+    #[test]
+    fn the_pitch_loop_rides_out_a_gust_and_answers_the_speed_that_stays() {
+        // Given a follower settled at its target,
+        let mut f = follower();
+        let g = cruise(0.0);
+        for _ in 0..100 {
+            f.update(&g, 0.0, 35.0, 0.0, 0.1);
+        }
+        // when a 2 s gust brings 6 m/s, then the pitch moves by less than
+        // a third of what the raw error asks (kp · 6 = 0.6 rad)...
+        let mut top = f64::MIN;
+        for _ in 0..20 {
+            top = top.max(f.update(&g, 0.0, 41.0, 0.0, 0.1).pitch_sp_rad);
+        }
+        assert!(top - (-0.05) < 0.2, "{top}");
+        // ... and a speed that stays 6 m/s high is answered in full.
+        let mut last = 0.0;
+        for _ in 0..300 {
+            last = f.update(&g, 0.0, 41.0, 0.0, 0.1).pitch_sp_rad;
+        }
+        assert!(last - (-0.05) > 0.2, "{last}");
     }
 
     #[test]

@@ -78,6 +78,7 @@ impl Setup {
                 pitch_max_rad,
                 glide_pitch_rad: profile.engine_out.best_glide_pitch_deg.to_radians(),
                 flare_pitch_rad: profile.flare.flare_pitch_deg.to_radians(),
+                stall_speed_mps: glider.stall_speed_mps,
             },
             glider,
             step_s: p.planner.step_s,

@@ -26,22 +26,14 @@ pub fn paper_scenarios() -> Vec<PathBuf> {
     files
 }
 
-/// The paper-scenario table's header, then one row per flight.
 /// How far the landing time flown may be from the one predicted at the
-/// failure, %, for scenario `name`. The goal is 5 % (the validation issue)
-/// and calm air meets it with room (±0.2 %). In the paper's weather the
-/// JSBSim c172p flies shorter than predicted, because it loses about 4 %
-/// more height per loiter lap in the turbulence than the polar says and the
-/// planner models no turbulence drag; weather 4 was measured at −5.5 % (the
-/// closing note reports it as a shortfall), so weather gets 6 %.
-pub fn prediction_tolerance_pct(name: &str) -> f64 {
-    if name.starts_with("paper-t2-") {
-        6.0
-    } else {
-        5.0
-    }
-}
+/// failure, %: the validation issue's goal, for every scenario. Measured
+/// in the paper's weather on JSBSim −0.2 … −3.9 % (weather 4 was −5.5 %
+/// while the path follower's pitch loop chased the gusts, climbing in each
+/// one and diving after it: the c172p sank 4 % faster than its polar).
+pub const PREDICTION_TOLERANCE_PCT: f64 = 5.0;
 
+/// The paper-scenario table's header, then one row per flight.
 pub const PAPER_TABLE_HEADER: &str = "scenario | site | along m | cross m | heading ° | sink m/s | min V/stall | max bank ° | predicted s | flown s | error %";
 
 /// One flight's row of that table; returns the landing-time prediction
