@@ -142,7 +142,7 @@ pub struct PathFollower {
 pub const AIRSPEED_FILTER_S: f64 = 5.0;
 /// Below this multiple of the stall speed the raw airspeed is used: speed
 /// lost near the stall is never waited for.
-pub const AIRSPEED_RAW_BELOW_STALL: f64 = 1.2;
+pub const AIRSPEED_RAW_BELOW_STALL: f64 = 1.3;
 
 /// A course error this large (rad) keeps the turn direction already taken
 /// when it wraps past ±π.
