@@ -187,10 +187,11 @@ fn jsbsim_paper_scenarios_land_within_the_criteria() {
             .to_string_lossy()
             .to_string();
         let sc = Scenario::load(&f).unwrap();
-        // The built-in model's turbulence, fed to JSBSim as wind: in
+        // The built-in model's turbulence, fed to JSBSim as wind. In
         // JSBSim's own Milspec turbulence (the bridge's default) weather 1
-        // and 3 land 123 m and 59 m short of the runway (measured): the
-        // planner keeps no turbulence margin yet (the validation issue).
+        // and 3 land, 2 and 5 land past the first half (623 m and 709 m)
+        // and 4 lands 31 m short (measured): its vertical air is what no
+        // plan knows of (the validation issue's note).
         let r = fly_jsbsim_with(&rel, &[], JsbsimTurbulence::Masc);
         let intended = r.intended_site();
         let Some(td) = r.report.touchdown else {

@@ -129,6 +129,9 @@ pub struct PathFollower {
     /// The airspeed the pitch loop holds, low-passed (m/s; `None` before
     /// the first step).
     airspeed_filt_mps: Option<f64>,
+    /// (step, filter gain) of the last step: fast time steps with two
+    /// sizes, and an exp() per step showed in the planner's profile.
+    airspeed_filt_gain: (f64, f64),
 }
 
 /// Time constant of the airspeed the pitch loop sees, s. A gust changes
@@ -163,6 +166,7 @@ impl PathFollower {
             cfg,
             last_course_err_rad: 0.0,
             airspeed_filt_mps: None,
+            airspeed_filt_gain: (0.0, 0.0),
         }
     }
 
@@ -173,7 +177,10 @@ impl PathFollower {
         if !airspeed_mps.is_finite() {
             return self.airspeed_filt_mps.unwrap_or(airspeed_mps);
         }
-        let k = 1.0 - (-dt_s.max(0.0) / AIRSPEED_FILTER_S).exp();
+        if self.airspeed_filt_gain.0 != dt_s {
+            self.airspeed_filt_gain = (dt_s, 1.0 - (-dt_s.max(0.0) / AIRSPEED_FILTER_S).exp());
+        }
+        let k = self.airspeed_filt_gain.1;
         let filt = match self.airspeed_filt_mps {
             Some(f) if f.is_finite() => f + (airspeed_mps - f) * k,
             _ => airspeed_mps,
