@@ -72,12 +72,22 @@ impl SaturatedPi {
     /// One step with error `err` over `dt_s`. Non-finite input gives 0 and
     /// leaves the integrator as it was.
     pub fn update(&mut self, err: f64, dt_s: f64) -> f64 {
+        self.update_within(err, dt_s, f64::NEG_INFINITY, f64::INFINITY)
+    }
+
+    /// [`SaturatedPi::update`] with the output also kept within [`lo`, `hi`]
+    /// (a tighter limit the caller imposes for the moment), and the
+    /// integrator stopped when that limit holds the output in the direction
+    /// of the error, as at its own bound.
+    pub fn update_within(&mut self, err: f64, dt_s: f64, lo: f64, hi: f64) -> f64 {
         if !err.is_finite() || !dt_s.is_finite() || dt_s < 0.0 {
             return 0.0;
         }
         let bound = self.pi_bound();
+        let (lo, hi) = (lo.max(-bound), hi.min(bound));
+        let (lo, hi) = if lo <= hi { (lo, hi) } else { (-bound, bound) };
         let unsat = self.kp * err + self.ki * self.integral;
-        let saturated_same_way = unsat.abs() >= bound && unsat.signum() == err.signum();
+        let saturated_same_way = (unsat >= hi && err > 0.0) || (unsat <= lo && err < 0.0);
         if !saturated_same_way {
             self.integral += err * dt_s;
             // Keep the integral's own contribution inside the bound too.
@@ -87,7 +97,7 @@ impl SaturatedPi {
             }
         }
         // (1 − α) W⁻¹ sat(W u / (1 − α)) = clamp(u, ±(1 − α) r_max).
-        (self.kp * err + self.ki * self.integral).clamp(-bound, bound)
+        (self.kp * err + self.ki * self.integral).clamp(lo, hi)
     }
 }
 
@@ -251,28 +261,32 @@ impl PathFollower {
             };
         }
         let roll = g.bank_ff_rad + self.course.update(course_err, dt_s);
-        // Too fast → pitch up.
-        let speed_err = held_airspeed_mps - g.airspeed_sp_mps;
-        let mut pitch = c.glide_pitch_rad + self.speed.update(speed_err, dt_s);
-        // A gust (10 m/s in two seconds, and back) had the airspeed loop
+        // Too fast → pitch up. A gust (10 m/s in two seconds, and back) had the airspeed loop
         // pitch 8° up, climb, and then 12° down: 1.09 × stall at the top,
         // and on short final 9 m/s of sink into the flare (the paper's
         // weather 4 on JSBSim). Within the band the speed a gust brings is
-        // kept, not traded for a climb and a dive.
-        let held_err_mps = held_airspeed_mps - g.airspeed_sp_mps;
+        // kept, not traded for a climb and a dive; the band is the PI's
+        // limit of the moment, so its integrator does not wind up there.
+        let speed_err = held_airspeed_mps - g.airspeed_sp_mps;
         let short_final = g.height_agl_m < SHORT_FINAL_AGL_M;
         let near_stall = airspeed_mps < NOSE_DOWN_FREE_BELOW_STALL * c.stall_speed_mps;
-        let hi = if !short_final && held_err_mps > PITCH_BAND_LIFT_MPS {
+        let hi = if !short_final && speed_err > PITCH_BAND_LIFT_MPS {
             c.pitch_max_rad
         } else {
             c.glide_pitch_rad + PITCH_BAND_RAD
         };
-        let lo = if near_stall || (!short_final && held_err_mps < -PITCH_BAND_LIFT_MPS) {
+        let lo = if near_stall || (!short_final && speed_err < -PITCH_BAND_LIFT_MPS) {
             c.pitch_min_rad
         } else {
             c.glide_pitch_rad - PITCH_BAND_RAD
         };
-        pitch = pitch.clamp(lo, hi);
+        let pitch = c.glide_pitch_rad
+            + self.speed.update_within(
+                speed_err,
+                dt_s,
+                lo - c.glide_pitch_rad,
+                hi - c.glide_pitch_rad,
+            );
         let finite_or = |x: f64, d: f64| if x.is_finite() { x } else { d };
         AttitudeTarget {
             roll_sp_rad: finite_or(roll, 0.0).clamp(-c.bank_max_rad, c.bank_max_rad),
@@ -418,6 +432,19 @@ mod tests {
             last = f.update(&g, 0.0, 41.0, 0.0, 0.1).pitch_sp_rad;
         }
         assert!(last - (-0.05) > 0.2, "{last}");
+    }
+
+    #[test]
+    fn a_tighter_limit_of_the_moment_stops_the_integrator_too() {
+        // Given a PI held at +0.1 by a caller's limit (its own bound 0.4),
+        let mut pi = SaturatedPi::new(1.0, 0.5, 0.5, 0.2);
+        for _ in 0..600 {
+            assert!((pi.update_within(0.3, 0.1, -0.1, 0.1) - 0.1).abs() < 1e-12);
+        }
+        // then the integrator did not wind up behind it, and a reversed
+        // error is answered at once.
+        assert!(pi.integral().abs() < 1e-9, "{}", pi.integral());
+        assert!(pi.update_within(-0.05, 0.1, -0.1, 0.1) < 0.0);
     }
 
     #[test]
