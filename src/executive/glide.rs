@@ -25,13 +25,16 @@ pub struct LiveGlide {
     low_since_t_s: Option<f64>,
 }
 
-/// Below the landed height this long, without a break, is a touchdown, s.
-/// A balloon in the flare is not: one seen on the built-in model floated
-/// 3 s between 0.3 and 1.2 m at 37 m/s, and the daemon, having called it
-/// landed at the first 0.3 m, stopped commanding; ArduPlane's attitude
-/// lapse then pitched it 20° down at 1 m (the campaign's "crashed on the
-/// runway" cases).
+/// Below the landed height this long, without a break, is a touchdown, s,
+/// when the airspeed is still well above the touchdown airspeed. A balloon
+/// in the flare is not a touchdown: one seen on the built-in model floated
+/// 3 s between 0.3 and 1.2 m at 37 m/s (touchdown airspeed 28), and the
+/// daemon, having called it landed at the first 0.3 m, stopped commanding;
+/// ArduPlane's attitude lapse then pitched it 20° down at 1 m.
 pub const LANDED_CONFIRM_S: f64 = 1.0;
+/// At or below this multiple of the touchdown airspeed, the landed height
+/// is a touchdown at once: the flare has bled the speed a float needs.
+pub const LANDED_AT_ONCE_SPEED_FRAC: f64 = 1.15;
 
 /// One step's result.
 #[derive(Debug, Clone, Copy)]
@@ -60,14 +63,19 @@ impl LiveGlide {
     }
 
     /// Whether the aircraft is on the ground at `t_s`: the autopilot says
-    /// so, or the flare has stayed at or below `landed_height_m` above the
-    /// runway for [`LANDED_CONFIRM_S`]. Never before the flare.
+    /// so, or the flare is at or below `landed_height_m` above the runway
+    /// at no more than [`LANDED_AT_ONCE_SPEED_FRAC`] × `touchdown_airspeed_mps`,
+    /// or has stayed there for [`LANDED_CONFIRM_S`] at any speed. Never
+    /// before the flare.
+    #[allow(clippy::too_many_arguments)]
     pub fn touched_down(
         &mut self,
         t_s: f64,
         agl_m: f64,
         landed_height_m: f64,
         autopilot_on_ground: bool,
+        airspeed_mps: f64,
+        touchdown_airspeed_mps: f64,
     ) -> bool {
         if self.phase() != Phase::Flare {
             self.low_since_t_s = None;
@@ -80,6 +88,9 @@ impl LiveGlide {
         if agl_m.is_nan() || agl_m > landed_height_m {
             self.low_since_t_s = None;
             return false;
+        }
+        if airspeed_mps <= LANDED_AT_ONCE_SPEED_FRAC * touchdown_airspeed_mps {
+            return true;
         }
         let since = *self.low_since_t_s.get_or_insert(t_s);
         t_s - since >= LANDED_CONFIRM_S
@@ -179,7 +190,7 @@ mod tests {
 
     #[test]
     fn a_balloon_in_the_flare_is_not_a_touchdown() {
-        // Given a live glide in its flare,
+        // Given a live glide in its flare, floating at 37 m/s (touchdown 28),
         let setup = setup();
         let site = Candidate {
             name: "rwy".into(),
@@ -196,23 +207,28 @@ mod tests {
         let judged = planner::evaluate(&setup, &start, [0.0, 0.0], &site);
         let mut g = LiveGlide::new(&setup, 0, &judged, &start);
         // (before the flare, not even the autopilot's word counts)
-        assert!(!g.touched_down(0.0, 0.1, 0.3, true));
+        assert!(!g.touched_down(0.0, 0.1, 0.3, true, 30.0, 28.0));
         g.step(&setup, &on_final(3.0, 0.1), [0.0, 0.0]).unwrap();
         assert_eq!(g.phase(), Phase::Flare);
         // when it floats at 0.2 m, rises to 0.9 m and comes back,
         let low = 0.3;
-        assert!(!g.touched_down(1.0, 0.2, low, false));
-        assert!(!g.touched_down(1.9, 0.2, low, false));
-        assert!(!g.touched_down(2.1, 0.9, low, false));
-        assert!(!g.touched_down(2.5, 0.2, low, false));
-        assert!(!g.touched_down(3.4, 0.25, low, false));
+        assert!(!g.touched_down(1.0, 0.2, low, false, 37.0, 28.0));
+        assert!(!g.touched_down(1.9, 0.2, low, false, 37.0, 28.0));
+        assert!(!g.touched_down(2.1, 0.9, low, false, 37.0, 28.0));
+        assert!(!g.touched_down(2.5, 0.2, low, false, 37.0, 28.0));
+        assert!(!g.touched_down(3.4, 0.25, low, false, 37.0, 28.0));
         // then only a second below the landed height without a break is
         // the touchdown,
-        assert!(g.touched_down(3.5, 0.2, low, false));
+        assert!(g.touched_down(3.5, 0.2, low, false, 37.0, 28.0));
         // and the autopilot's "on ground" is at once.
         let mut g2 = LiveGlide::new(&setup, 0, &judged, &start);
         g2.step(&setup, &on_final(3.0, 0.1), [0.0, 0.0]).unwrap();
-        assert!(g2.touched_down(1.0, 0.8, low, true));
-        assert!(!g2.touched_down(1.1, f64::NAN, low, false));
+        assert!(g2.touched_down(1.0, 0.8, low, true, 37.0, 28.0));
+        assert!(!g2.touched_down(1.1, f64::NAN, low, false, 37.0, 28.0));
+        // At the touchdown airspeed the landed height is a touchdown at once.
+        let mut g3 = LiveGlide::new(&setup, 0, &judged, &start);
+        g3.step(&setup, &on_final(3.0, 0.1), [0.0, 0.0]).unwrap();
+        assert!(!g3.touched_down(1.0, 0.2, low, false, 37.0, 28.0));
+        assert!(g3.touched_down(1.1, 0.2, low, false, 30.0, 28.0));
     }
 }

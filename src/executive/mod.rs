@@ -937,6 +937,8 @@ impl Executive {
                 step.guidance.height_agl_m,
                 self.cfg.landed_height_m,
                 on_ground,
+                s.airspeed_mps,
+                ctx.setup.glider.touchdown_airspeed_mps,
             )
         });
         if touched_down {
