@@ -67,7 +67,6 @@ impl LiveGlide {
     /// at no more than [`LANDED_AT_ONCE_SPEED_FRAC`] × `touchdown_airspeed_mps`,
     /// or has stayed there for [`LANDED_CONFIRM_S`] at any speed. Never
     /// before the flare.
-    #[allow(clippy::too_many_arguments)]
     pub fn touched_down(
         &mut self,
         t_s: f64,

@@ -36,6 +36,15 @@ pub struct Carrot {
     pub degenerate: bool,
 }
 
+/// How far short of `w_next` the projection of `p` on the segment from
+/// `w_i` lies, m (negative once past it); `None` for a segment shorter
+/// than a metre, which has no direction to be flown along.
+pub fn short_of_end_m(p: Vector2<f64>, w_i: Vector2<f64>, w_next: Vector2<f64>) -> Option<f64> {
+    let seg = w_next - w_i;
+    let len = seg.norm();
+    (len >= 1.0).then(|| len - (p - w_i).dot(&seg) / len)
+}
+
 /// Straight segment from `w_i` to `w_next`, aircraft at `p`, look-ahead `delta_m`:
 /// ```text
 /// R_u = |p − W_i|, θ = atan2(W_{i+1} − W_i), θ_u = atan2(p − W_i), β = θ − θ_u

@@ -551,9 +551,8 @@ impl Guidance {
         if self.phase == Phase::Cruise {
             // At the circle, or at the end of the cruise line (which a gust
             // can push the aircraft past a little wide of the circle).
-            let line = self.cruise_to - self.cruise_from;
-            let line_done =
-                line.norm() > 1.0 && (p - self.cruise_from).dot(&line) >= line.norm_squared();
+            let line_done = carrot::short_of_end_m(p, self.cruise_from, self.cruise_to)
+                .is_some_and(|short| short <= 0.0);
             let near_circle =
                 (p - g.loiter_center_ne_m).norm() <= g.loiter_radius_m + hyst || line_done;
             let need_direct = need_direct();
@@ -629,15 +628,9 @@ impl Guidance {
                     // runway until the ground).
                     let u = g.approach_start_ne_m;
                     let past_u = self.beside_final(p);
-                    let line = u - from_ne_m;
-                    let line_done = line.norm() >= 1.0
-                        && (p - from_ne_m).dot(&line) / line.norm()
-                            >= line.norm() - self.cfg.lookahead_m;
-                    if (u - p).norm() <= self.cfg.lookahead_m
-                        || past_u
-                        || line_done
-                        || line.norm() < 1.0
-                    {
+                    let line_done = carrot::short_of_end_m(p, from_ne_m, u)
+                        .is_none_or(|short| short <= self.cfg.lookahead_m);
+                    if (u - p).norm() <= self.cfg.lookahead_m || past_u || line_done {
                         self.leg = Leg::Final { start_ne_m: u };
                     }
                 }
