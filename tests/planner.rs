@@ -60,6 +60,43 @@ fn paper_table_3_sites_one_and_two_reachable_three_and_four_not() {
 }
 
 #[test]
+fn rough_air_sinks_faster_above_the_pattern_and_keeps_the_still_air_pattern() {
+    // Given the paper's first trial planned in still air and in air that
+    // raises the sink by 3 % (roughness 1.15 m/s on the c172p's 2.6 %/(m/s))
+    let sc = scenario("paper-t1-trial1.toml");
+    let (still, _) = setup_for(&sc);
+    let rough = still.clone().in_rough_air(1.03);
+    let (_, calm_plan) = masc::sim::plan_scenario(&still, &sc);
+    let (_, rough_plan) = masc::sim::plan_scenario(&rough, &sc);
+    let (c, r) = (calm_plan.chosen().unwrap(), rough_plan.chosen().unwrap());
+    let (tc, tr) = (c.landing_time_s.unwrap(), r.landing_time_s.unwrap());
+    let approach_s = |e: &masc::planner::SiteEvaluation| {
+        let at = |ph| e.flight.phases.iter().find(|p| p.0 == ph).map(|p| p.1);
+        e.flight.end_t_s - at(masc::guidance::Phase::Approach).unwrap()
+    };
+    // Then it lands 1.5–3.5 % sooner: in the spiral the aircraft loses its
+    // height faster, leaves the circle on the same lap (the laps take the
+    // same time) but lower, and flies a downwind leg that much shorter ...
+    let sooner = 1.0 - tr / tc;
+    assert!((0.015..0.035).contains(&sooner), "{tc} s → {tr} s");
+    assert!(
+        approach_s(r) < approach_s(c) - 5.0,
+        "{} {}",
+        approach_s(c),
+        approach_s(r)
+    );
+    // ... on the still-air pattern: the same approach start.
+    let start = |e: &masc::planner::SiteEvaluation| e.flight.geometry.approach_start_ne_m;
+    assert!((start(c) - start(r)).norm() < 1e-9);
+    // And nonsense factors are refused
+    assert_eq!(
+        still.clone().in_rough_air(f64::NAN).rough_air_sink_factor,
+        1.0
+    );
+    assert_eq!(still.in_rough_air(-2.0).rough_air_sink_factor, 1.0);
+}
+
+#[test]
 fn site_four_follows_the_glide_ratio() {
     // Given a better glider (L/D 11.5 instead of 9.4), then site 4 is reachable:
     // the verdict comes from the profile, not from the site.

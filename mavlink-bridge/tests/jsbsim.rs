@@ -199,6 +199,26 @@ fn jsbsim_paper_scenarios_land_within_the_criteria() {
             continue;
         };
         let err_pct = common::paper_table_row(&sc.name, &r, stall).expect("a prediction");
+        // The air's roughness read from the airspeed before the failure
+        // raised the plan's sink in turbulence, and not in calm air.
+        let sel = r
+            .events
+            .iter()
+            .find(|e| e.event == "site_selected")
+            .unwrap();
+        let factor = sel.detail["sink_factor"].as_f64().unwrap();
+        println!(
+            "    roughness {:.2} m/s, sink factor {factor:.3}",
+            sel.detail["air_roughness_mps"].as_f64().unwrap_or(f64::NAN)
+        );
+        let rough_enough = if sc.weather.turbulence_pct >= 8.0 {
+            factor > 1.01
+        } else {
+            sc.weather.turbulence_pct > 0.0 || factor < 1.002
+        };
+        if !rough_enough {
+            failures.push(format!("{}: sink factor {factor}", sc.name));
+        }
         let site = sc
             .sites()
             .into_iter()

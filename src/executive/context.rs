@@ -17,6 +17,10 @@ pub struct GlideContext {
     pub frame: LocalFrame,
     pub setup: Setup,
     pub candidates: Vec<Candidate>,
+    /// The air's roughness at the failure (`roughness`), m/s, and the factor
+    /// it put on the polar's sink.
+    pub air_roughness_mps: Option<f64>,
+    pub sink_factor: f64,
 }
 
 impl GlideContext {
@@ -25,11 +29,19 @@ impl GlideContext {
     /// The local frame is the state's reference, or — with no HOME_POSITION
     /// heard (it is in no default stream) — one at the aircraft, at home's
     /// altitude (altitude less height above home): any origin serves.
+    ///
+    /// `sink_factor` raises the polar's sink for the air the aircraft is in
+    /// (`roughness::sink_factor` of `air_roughness_mps`; 1 in still air)
+    /// above the pattern ([`Setup::in_rough_air`]), for the whole glide: the
+    /// plan at the failure is the one its landing time is judged by, and the
+    /// downwind leg takes up what the air does after.
     pub fn new(
         params: &DaemonParams,
         profile: &AircraftProfile,
         sites: &SiteSet,
         state: &VehicleState,
+        air_roughness_mps: Option<f64>,
+        sink_factor: f64,
     ) -> Option<Self> {
         let pos = state.position?.value;
         let origin = state.reference.map(|r| r.origin).unwrap_or(Geodetic {
@@ -43,10 +55,13 @@ impl GlideContext {
             .iter()
             .flat_map(|s| Candidate::all_from_site(s, &frame, file_frame.as_ref()))
             .collect();
+        let setup = Setup::engine_out(params, profile, origin.alt_m).in_rough_air(sink_factor);
         Some(Self {
-            setup: Setup::engine_out(params, profile, origin.alt_m),
+            setup,
             frame,
             candidates,
+            air_roughness_mps,
+            sink_factor,
         })
     }
 

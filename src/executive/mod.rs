@@ -14,6 +14,7 @@
 pub mod context;
 pub mod glide;
 pub mod ground;
+pub mod roughness;
 
 use std::sync::Arc;
 use std::time::Duration;
@@ -40,6 +41,7 @@ use crate::units::G_MPS2;
 pub use context::{GlideContext, PlanJob, PlanReason, PlanResult, WindMean};
 pub use glide::LiveGlide;
 use ground::GroundLink;
+use roughness::AirRoughness;
 
 /// A control step runs when this fraction of the setpoint period has passed
 /// (vehicle time), so telemetry at exactly the setpoint rate steps every frame
@@ -193,6 +195,8 @@ pub struct Executive {
     glide: Option<LiveGlide>,
     /// The autopilot's wind estimate, averaged: what plans and guidance use.
     wind_mean: WindMean,
+    /// How rough the air is, from the reported airspeed: raises the plan's sink.
+    roughness: AirRoughness,
     /// custom_mode of the latest HEARTBEAT.
     mode: Option<u32>,
     mode_name: String,
@@ -245,6 +249,7 @@ impl Executive {
             replan_period_s: params.planner.replan_period_s,
             on_recovery: params.monitor.on_recovery,
             wind_mean: WindMean::new(params.planner.wind_mean_time_constant_s),
+            roughness: AirRoughness::new(roughness::TIME_CONSTANT_S),
             ground: GroundLink::new(params.executive.statustext_interval_s),
             flavour,
             autopilot,
@@ -406,6 +411,9 @@ impl Executive {
             let v = w.value.vel_ned_mps;
             self.wind_mean.update([v.x, v.y], w.t_s);
         }
+        if let Some(a) = &state.airspeed_mps {
+            self.roughness.update(a.value, a.t_s);
+        }
     }
 
     /// The wind to plan and guide with: the running mean of the autopilot's
@@ -434,6 +442,15 @@ impl Executive {
             MavSeverity::MAV_SEVERITY_CRITICAL,
             "ENGINE FAILURE, planning glide",
         );
+        self.observe_wind(state);
+        let roughness_mps = self.roughness.sigma_mps();
+        let sink_factor = roughness::sink_factor(
+            roughness_mps,
+            self.profile
+                .engine_out
+                .turbulence_sink_pct_per_mps
+                .unwrap_or(0.0),
+        );
         let Some(sites) = self.sites.as_ref().filter(|s| !s.sites.is_empty()) else {
             tracing::error!(
                 "engine failure but no landing sites are configured: nothing to fly to"
@@ -442,7 +459,14 @@ impl Executive {
             self.hand_back(HandBack::NoLandingSite, false);
             return;
         };
-        let Some(ctx) = GlideContext::new(&self.params, &self.profile, sites, state) else {
+        let Some(ctx) = GlideContext::new(
+            &self.params,
+            &self.profile,
+            sites,
+            state,
+            roughness_mps,
+            sink_factor,
+        ) else {
             tracing::error!("engine failure but no position: cannot plan");
             self.stage = Stage::HandedBack;
             self.hand_back(HandBack::NoLandingSite, false);
@@ -454,7 +478,6 @@ impl Executive {
             self.hand_back(HandBack::NoLandingSite, false);
             return;
         };
-        self.observe_wind(state);
         let wind = self.wind_ne_mps(&ctx, state);
         self.context = Some(Arc::new(ctx));
         self.stage = Stage::Planning;
@@ -498,6 +521,8 @@ impl Executive {
                         "arrival_margin_m": e.arrival_margin_m,
                         "sites": sites_json,
                         "compute_time_s": r.plan.compute_time_s,
+                        "air_roughness_mps": self.context.as_ref().and_then(|c| c.air_roughness_mps),
+                        "sink_factor": self.context.as_ref().map(|c| c.sink_factor),
                     }),
                 );
                 let text = match (e.feasible, e.landing_time_s) {

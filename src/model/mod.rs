@@ -78,6 +78,23 @@ impl Polar {
     pub fn glide_ratio_at(&self, v_eas: f64) -> f64 {
         v_eas / self.sink_mps(v_eas)
     }
+
+    /// This polar with every sink multiplied by `factor` (≥ 1 in turbulence):
+    /// the measured points scaled and the glide ratio divided, so the
+    /// analytic extension outside them scales the same way.
+    pub fn with_sink_factor(&self, factor: f64) -> Self {
+        let f = if factor.is_finite() && factor > 0.0 {
+            factor
+        } else {
+            1.0
+        };
+        Self {
+            airspeed_mps: self.airspeed_mps.clone(),
+            sink_mps: self.sink_mps.iter().map(|s| s * f).collect(),
+            best_glide_mps: self.best_glide_mps,
+            glide_ratio: self.glide_ratio / f,
+        }
+    }
 }
 
 /// Everything the model needs from the aircraft profile.
@@ -369,6 +386,28 @@ mod tests {
             "L/D max at best glide"
         );
         assert!(analytic.glide_ratio_at(9.0) < 7.3 && analytic.glide_ratio_at(6.5) < 7.3);
+    }
+
+    #[test]
+    fn a_polar_for_turbulence_sinks_more_by_its_factor_everywhere() {
+        // Given the measured polar and a purely analytic one, each with
+        // sinks 3 % higher
+        for p in [
+            Polar::new(35.0, 9.4, &[33.4, 35.0, 36.0], &[3.63, 3.72, 3.71]),
+            Polar::new(7.5, 7.3, &[], &[]),
+        ] {
+            let rough = p.with_sink_factor(1.03);
+            // Then at every speed, on the points and off them, sink is 3 % up
+            for v in [20.0, 33.4, 34.2, 36.0, 50.0, 7.5] {
+                let ratio = rough.sink_mps(v) / p.sink_mps(v);
+                assert!((ratio - 1.03).abs() < 1e-12, "{v}: {ratio}");
+            }
+        }
+        // And nonsense leaves the polar alone
+        let p = Polar::new(7.5, 7.3, &[], &[]);
+        for bad in [f64::NAN, 0.0, -1.0, f64::INFINITY] {
+            assert_eq!(p.with_sink_factor(bad).sink_mps(7.5), p.sink_mps(7.5));
+        }
     }
 
     #[test]

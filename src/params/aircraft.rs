@@ -62,6 +62,9 @@ pub struct GlideModel {
     pub best_glide_lift_alpha_deg: f64,
     /// Lowest airspeed the autopilot can still hold; defaults to the stall speed.
     pub min_controllable_airspeed_mps: Option<f64>,
+    /// Extra sink in turbulence, % of the polar's per m/s of the airspeed's
+    /// 1 s roughness (`executive::roughness`); absent = 0, not measured.
+    pub turbulence_sink_pct_per_mps: Option<f64>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -199,6 +202,15 @@ impl AircraftProfile {
                 "m/s",
                 2.0,
                 100.0,
+            );
+        }
+        if let Some(v) = g.turbulence_sink_pct_per_mps {
+            c.range(
+                "engine_out.turbulence_sink_pct_per_mps",
+                v,
+                "%/(m/s)",
+                0.0,
+                20.0,
             );
         }
         if g.best_glide_airspeed_mps <= self.min_controllable_airspeed_mps() {

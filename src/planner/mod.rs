@@ -265,6 +265,7 @@ impl FastTime {
         mut before_approach: Option<&mut BeforeApproach>,
     ) {
         let glider = &setup.glider;
+        let cruise_glider = &setup.cruise_glider();
         let fine = glider.factors(setup.step_s);
         // Far above the runway in the cruise and the spiral nothing is decided
         // within a second: a coarser step there costs no accuracy that matters
@@ -325,7 +326,13 @@ impl FastTime {
                 flight.track.push(point(s, g.phase));
                 *next_record += *record_every_s;
             }
-            model::step_with(glider, f, s, &input, w.ne_mps, w.up_mps);
+            // The lags are the same in both models; only the sink differs.
+            let plant = if g.phase < Phase::Approach {
+                cruise_glider
+            } else {
+                glider
+            };
+            model::step_with(plant, f, s, &input, w.ne_mps, w.up_mps);
             if s.height_m - runway.height_m > 10.0 {
                 flight.min_airspeed_mps = flight.min_airspeed_mps.min(s.airspeed_mps);
             }
@@ -918,7 +925,8 @@ pub fn footprint(
     ground_height_m: f64,
     rays: usize,
 ) -> Vec<[f64; 2]> {
-    let glider = &setup.glider;
+    // A straight glide at altitude: the model of the cruise, in this air.
+    let glider = &setup.cruise_glider();
     let dt = (setup.step_s * 5.0).min(1.0);
     (0..rays.max(3))
         .into_par_iter()

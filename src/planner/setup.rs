@@ -13,7 +13,13 @@ pub const MIN_AIRSPEED_OVER_STALL: f64 = 1.1;
 
 #[derive(Debug, Clone)]
 pub struct Setup {
+    /// The still-air model: the pattern's geometry, the guidance, and the
+    /// fast-time flight from the approach on.
     pub glider: GliderParams,
+    /// The factor on `glider`'s sink in fast time before the approach
+    /// (cruise, loiter) for the air it is in ([`Setup::in_rough_air`]); 1
+    /// in still air.
+    pub rough_air_sink_factor: f64,
     pub guidance: GuidanceConfig,
     pub control: ControlConfig,
     pub step_s: f64,
@@ -81,6 +87,7 @@ impl Setup {
                 stall_speed_mps: glider.stall_speed_mps,
             },
             glider,
+            rough_air_sink_factor: 1.0,
             step_s: p.planner.step_s,
             max_glide_time_s: p.planner.max_glide_time_s,
             arrival_margin_min_m: p.planner.arrival_margin_min_m,
@@ -92,5 +99,26 @@ impl Setup {
             min_wind_success_frac: p.planner.min_wind_success_frac,
             crab_max_rad: profile.touchdown.crab_max_deg.to_radians(),
         }
+    }
+
+    /// This setup for air that raises the still-air sink by `sink_factor`
+    /// (`executive::roughness`) in the cruise and the loiter, where that was
+    /// measured (480 s glides at altitude on JSBSim). Not in the approach:
+    /// there the live guidance reads the height actually lost on the
+    /// downwind leg, and a raised sink on the final as well turned the base
+    /// too early — measured on JSBSim, weather 1 of the paper touched down
+    /// 510 m along instead of 301 with the factor everywhere.
+    pub fn in_rough_air(mut self, sink_factor: f64) -> Self {
+        if sink_factor.is_finite() && sink_factor > 0.0 {
+            self.rough_air_sink_factor = sink_factor;
+        }
+        self
+    }
+
+    /// The model of the cruise and the loiter: `glider` in this air.
+    pub fn cruise_glider(&self) -> GliderParams {
+        let mut g = self.glider.clone();
+        g.polar = g.polar.with_sink_factor(self.rough_air_sink_factor);
+        g
     }
 }

@@ -28,9 +28,10 @@ pub fn paper_scenarios() -> Vec<PathBuf> {
 
 /// How far the landing time flown may be from the one predicted at the
 /// failure, %: the validation issue's goal, for every scenario. Measured
-/// in the paper's weather on JSBSim −0.2 … −3.9 % (weather 4 was −5.5 %
-/// while the path follower's pitch loop chased the gusts, climbing in each
-/// one and diving after it: the c172p sank 4 % faster than its polar).
+/// in the paper's weather on JSBSim −0.3 … −3.0 % since the plan takes the
+/// air's roughness into its sink (`executive::roughness`); without it
+/// −0.3 … −4.9 %, and weather 4 once −5.1 % over UDP (the c172p sinks 2 %
+/// faster in that turbulence than its still-air polar says).
 pub const PREDICTION_TOLERANCE_PCT: f64 = 5.0;
 
 /// The paper-scenario table's header, then one row per flight.
