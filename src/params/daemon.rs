@@ -186,7 +186,8 @@ pub struct ExecutiveParams {
     pub named_value_period_s: f64,
     /// ArduPlane: MAV_CMD_GUIDED_CHANGE_HEADING toward the carrot this often, s.
     pub heading_command_period_s: f64,
-    /// Below this height above the runway with the sink arrested, landed, m.
+    /// Landed at or below this height above the runway at about the touchdown
+    /// airspeed, or held there 1 s at any speed (`LiveGlide::touched_down`), m.
     pub landed_height_m: f64,
 }
 
