@@ -443,7 +443,10 @@ impl Executive {
             "ENGINE FAILURE, planning glide",
         );
         self.observe_wind(state);
-        let roughness_mps = self.roughness.sigma_mps();
+        let roughness_mps = state.t_s.and_then(|t| {
+            self.roughness
+                .sigma_mps_as_of(t - roughness::BEFORE_DECLARATION_S)
+        });
         let sink_factor = roughness::sink_factor(
             roughness_mps,
             self.profile

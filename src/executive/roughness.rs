@@ -56,6 +56,15 @@ pub fn sink_factor(sigma_mps: Option<f64>, pct_per_mps: f64) -> f64 {
     }
 }
 
+/// The estimate a failure is planned with is the one of this long before
+/// it was declared: the monitor declares 0.4–1 s after the engine stops
+/// (measured, DESIGN.md), and the slow-down that begins at the stop is
+/// the aircraft, not the air (on the built-in plant it read 0.12 m/s in
+/// still air without this).
+pub const BEFORE_DECLARATION_S: f64 = 1.0;
+/// How far back [`AirRoughness::sigma_mps_as_of`] can look, s.
+const HISTORY_S: f64 = 3.0;
+
 /// A running, time-weighted estimate (exponential, time constant `tau_s`).
 #[derive(Debug, Clone)]
 pub struct AirRoughness {
@@ -65,6 +74,8 @@ pub struct AirRoughness {
     /// Time-weighted sum of squared second differences and its weight (s).
     sum_sq: f64,
     weight_s: f64,
+    /// (t, sum_sq, weight_s) after each sample of the last [`HISTORY_S`].
+    history: VecDeque<(f64, f64, f64)>,
 }
 
 impl AirRoughness {
@@ -74,6 +85,7 @@ impl AirRoughness {
             recent: VecDeque::new(),
             sum_sq: 0.0,
             weight_s: 0.0,
+            history: VecDeque::new(),
         }
     }
 
@@ -109,6 +121,14 @@ impl AirRoughness {
         let keep = (-dt_s / self.tau_s).exp();
         self.sum_sq = keep * self.sum_sq + d2 * d2 * dt_s;
         self.weight_s = keep * self.weight_s + dt_s;
+        self.history.push_back((t_s, self.sum_sq, self.weight_s));
+        while self
+            .history
+            .get(1)
+            .is_some_and(|&(t, _, _)| t <= t_s - HISTORY_S)
+        {
+            self.history.pop_front();
+        }
     }
 
     /// The airspeed at `t_s`, interpolated between the samples around it.
@@ -125,8 +145,18 @@ impl AirRoughness {
     /// The 1 s airspeed change of the turbulence, RMS, m/s; `None` until
     /// [`MIN_SPAN_S`] of differences are in.
     pub fn sigma_mps(&self) -> Option<f64> {
-        (self.weight_s >= MIN_SPAN_S)
-            .then(|| (self.sum_sq / self.weight_s / SECOND_TO_FIRST_VARIANCE).sqrt())
+        Self::sigma(self.sum_sq, self.weight_s)
+    }
+
+    /// [`AirRoughness::sigma_mps`] as it was at `t_s` (the newest sample at
+    /// or before it, up to [`HISTORY_S`] back; `None` before that).
+    pub fn sigma_mps_as_of(&self, t_s: f64) -> Option<f64> {
+        let &(_, sum_sq, weight_s) = self.history.iter().rev().find(|h| h.0 <= t_s)?;
+        Self::sigma(sum_sq, weight_s)
+    }
+
+    fn sigma(sum_sq: f64, weight_s: f64) -> Option<f64> {
+        (weight_s >= MIN_SPAN_S).then(|| (sum_sq / weight_s / SECOND_TO_FIRST_VARIANCE).sqrt())
     }
 }
 
@@ -233,6 +263,28 @@ mod tests {
         assert!((sink_factor(Some(50.0), 2.6) - (1.0 + 0.026 * SIGMA_MAX_MPS)).abs() < 1e-12);
         assert_eq!(sink_factor(Some(f64::NAN), 2.6), 1.0);
         assert_eq!(sink_factor(Some(1.0), 0.0), 1.0);
+    }
+
+    #[test]
+    fn the_estimate_before_the_declaration_leaves_out_the_slow_down() {
+        // Given 20 s of steady air, then the engine stops at 20 s and the
+        // airspeed decays towards best glide (τ 6 s), declared at 20.5 s
+        let v = |t: f64| {
+            if t < 20.0 {
+                46.0
+            } else {
+                35.0 + 11.0 * (-(t - 20.0) / 6.0).exp()
+            }
+        };
+        let r = fed(10.0, 20.5, v);
+        // Then now the onset of the slow-down reads as rough air ...
+        assert!(r.sigma_mps().unwrap() > 0.03, "{:?}", r.sigma_mps());
+        // ... but not as of a second before the declaration
+        let before = r.sigma_mps_as_of(20.5 - BEFORE_DECLARATION_S).unwrap();
+        assert!(before < 1e-9, "{before}");
+        // And nothing is known from before the history or the first sample
+        assert_eq!(r.sigma_mps_as_of(10.0), None);
+        assert_eq!(AirRoughness::new(60.0).sigma_mps_as_of(0.0), None);
     }
 
     #[test]
