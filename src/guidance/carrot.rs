@@ -71,7 +71,6 @@ pub fn line(p: Vector2<f64>, w_i: Vector2<f64>, w_next: Vector2<f64>, delta_m: f
             degenerate: true,
         };
     }
-    let theta = bearing(seg);
     // R_u cos β and −R_u sin β are the projections of p − W_i on the segment
     // direction and on its right-hand normal: the same quantities as the
     // angle form above, without two atan2 calls per step.
@@ -82,8 +81,9 @@ pub fn line(p: Vector2<f64>, w_i: Vector2<f64>, w_next: Vector2<f64>, delta_m: f
     let carrot = w_i + (along_m + delta_m) * u;
     let to = carrot - p;
     Carrot {
+        // θ only when the carrot is on the aircraft: one atan2 per step, not two.
         course_sp_rad: if to.norm() < DEGENERATE_M {
-            theta
+            bearing(seg)
         } else {
             wrap_pi(bearing(to))
         },
@@ -98,6 +98,37 @@ pub fn line(p: Vector2<f64>, w_i: Vector2<f64>, w_next: Vector2<f64>, delta_m: f
 /// clockwise seen from above, i.e. right turns):
 /// θ_l = atan2(p − O), s = O + r (cos(θ_l + λ), sin(θ_l + λ)), χ_d = atan2(s − p).
 pub fn circle(p: Vector2<f64>, o: Vector2<f64>, r_m: f64, lambda_rad: f64) -> Carrot {
+    circle_with_lead(p, o, r_m, Lead::new(lambda_rad))
+}
+
+/// A lead angle with its sine and cosine, computed once: guidance flies
+/// the same lead every step of a loiter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Lead {
+    pub rad: f64,
+    sin: f64,
+    cos: f64,
+}
+
+impl Lead {
+    pub fn new(rad: f64) -> Self {
+        let (sin, cos) = rad.sin_cos();
+        Self { rad, sin, cos }
+    }
+
+    /// The same lead the other way round (a left-hand circle).
+    pub fn mirrored(self) -> Self {
+        Self {
+            rad: -self.rad,
+            sin: -self.sin,
+            cos: self.cos,
+        }
+    }
+}
+
+/// [`circle`] with the lead's sine and cosine given.
+pub fn circle_with_lead(p: Vector2<f64>, o: Vector2<f64>, r_m: f64, lead: Lead) -> Carrot {
+    let lambda_rad = lead.rad;
     let rel = p - o;
     let d = rel.norm();
     let degenerate = d < DEGENERATE_M || r_m < DEGENERATE_M;
@@ -110,7 +141,7 @@ pub fn circle(p: Vector2<f64>, o: Vector2<f64>, r_m: f64, lambda_rad: f64) -> Ca
     let r = r_m.max(DEGENERATE_M);
     // unit(θ_l + λ) as the radial unit vector turned by λ: the same point
     // without an atan2 and a sincos per step.
-    let (sin_l, cos_l) = lambda_rad.sin_cos();
+    let (sin_l, cos_l) = (lead.sin, lead.cos);
     let turned = Vector2::new(
         radial.x * cos_l - radial.y * sin_l,
         radial.x * sin_l + radial.y * cos_l,
@@ -137,6 +168,25 @@ mod tests {
 
     fn v(n: f64, e: f64) -> Vector2<f64> {
         Vector2::new(n, e)
+    }
+
+    #[test]
+    fn a_lead_given_once_is_the_lead_computed_each_time() {
+        for lambda in [0.3, -0.3, FRAC_PI_2, -1.2] {
+            for p in [
+                v(500.0, 0.0),
+                v(-300.0, 420.0),
+                v(0.0, 0.0),
+                v(9000.0, -50.0),
+            ] {
+                let each = circle(p, v(10.0, -20.0), 500.0, lambda);
+                let once = circle_with_lead(p, v(10.0, -20.0), 500.0, Lead::new(lambda));
+                assert_eq!(each, once);
+                let mirrored =
+                    circle_with_lead(p, v(10.0, -20.0), 500.0, Lead::new(-lambda).mirrored());
+                assert!((mirrored.course_sp_rad - each.course_sp_rad).abs() < 1e-12);
+            }
+        }
     }
 
     #[test]

@@ -338,6 +338,8 @@ pub struct GuidanceOutput {
 pub struct Guidance {
     pub geometry: LandingGeometry,
     cfg: GuidanceConfig,
+    /// `cfg.loiter_lead_rad` with its sine and cosine (a right-hand circle).
+    lead: carrot::Lead,
     phase: Phase,
     leg: Leg,
     /// Start of the cruise line (where guidance began).
@@ -392,6 +394,7 @@ impl Guidance {
                 start_ne_m: geometry.approach_start_ne_m,
             },
             geometry,
+            lead: carrot::Lead::new(cfg.loiter_lead_rad),
             cfg,
             phase: Phase::Cruise,
             cruise_from: start.pos_ne_m(),
@@ -644,6 +647,11 @@ impl Guidance {
             g.turn_sign * (vg * vg / (G_MPS2 * g.loiter_radius_m)).atan()
         };
         let to_aim_along = (g.aim_ne_m - p).dot(&dir);
+        let lead = if g.turn_sign < 0.0 {
+            self.lead.mirrored()
+        } else {
+            self.lead
+        };
         let (carrot, bank_ff, airspeed_sp, to_go): (Carrot, f64, f64, f64) =
             match (self.phase, self.leg) {
                 (Phase::Cruise, _) => {
@@ -652,8 +660,8 @@ impl Guidance {
                     (c, 0.0, speed_to_fly(glider, &c, p, wind), to_go)
                 }
                 (Phase::Loiter, _) => {
-                    let lambda = g.turn_sign * self.cfg.loiter_lead_rad;
-                    let c = carrot::circle(p, g.loiter_center_ne_m, g.loiter_radius_m, lambda);
+                    let c =
+                        carrot::circle_with_lead(p, g.loiter_center_ne_m, g.loiter_radius_m, lead);
                     let to_go = loiter_arc.unwrap_or_else(|| g.arc_to_downwind(p))
                         * g.loiter_radius_m
                         + std::f64::consts::PI * g.loiter_radius_m
@@ -682,8 +690,7 @@ impl Guidance {
                         final_start_ne_m,
                     },
                 ) => {
-                    let lambda = g.turn_sign * self.cfg.loiter_lead_rad;
-                    let c = carrot::circle(p, center_ne_m, g.loiter_radius_m, lambda);
+                    let c = carrot::circle_with_lead(p, center_ne_m, g.loiter_radius_m, lead);
                     let to_go = g.arc(center_ne_m, p, final_start_ne_m) * g.loiter_radius_m
                         + to_aim_along.max(0.0);
                     (
