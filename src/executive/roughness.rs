@@ -58,7 +58,7 @@ pub fn sink_factor(sigma_mps: Option<f64>, pct_per_mps: f64) -> f64 {
 
 /// The estimate a failure is planned with is the one of this long before
 /// it was declared: the monitor declares 0.4–1 s after the engine stops
-/// (measured, DESIGN.md), and the slow-down that begins at the stop is
+/// (the campaigns' detection latency, built-in and JSBSim), and the slow-down that begins at the stop is
 /// the aircraft, not the air (on the built-in plant it read 0.12 m/s in
 /// still air without this).
 pub const BEFORE_DECLARATION_S: f64 = 1.0;
