@@ -11,16 +11,17 @@ use crate::params::{AircraftProfile, DaemonParams, SiteSet};
 use crate::planner::{self, Candidate, Pattern, Plan, Setup};
 use crate::telemetry::VehicleState;
 
+use super::roughness;
+
 /// Fixed at the failure; shared by the live glide and every re-plan.
 #[derive(Debug)]
 pub struct GlideContext {
     pub frame: LocalFrame,
     pub setup: Setup,
     pub candidates: Vec<Candidate>,
-    /// The air's roughness at the failure (`roughness`), m/s, and the factor
-    /// it put on the polar's sink.
+    /// The air's roughness at the failure (`roughness`), m/s; the factor it
+    /// put on the sink is `setup.rough_air_sink_factor`.
     pub air_roughness_mps: Option<f64>,
-    pub sink_factor: f64,
 }
 
 impl GlideContext {
@@ -30,18 +31,18 @@ impl GlideContext {
     /// heard (it is in no default stream) — one at the aircraft, at home's
     /// altitude (altitude less height above home): any origin serves.
     ///
-    /// `sink_factor` raises the polar's sink for the air the aircraft is in
-    /// (`roughness::sink_factor` of `air_roughness_mps`; 1 in still air)
-    /// above the pattern ([`Setup::in_rough_air`]), for the whole glide: the
-    /// plan at the failure is the one its landing time is judged by, and the
-    /// downwind leg takes up what the air does after.
+    /// `air_roughness_mps` raises the polar's sink above the pattern by the
+    /// profile's `engine_out.turbulence_sink_pct_per_mps`
+    /// (`roughness::sink_factor`, [`Setup::in_rough_air`]; 1 without an
+    /// estimate), for the whole glide: the plan at the failure is the one
+    /// its landing time is judged by, and the downwind leg takes up what
+    /// the air does after.
     pub fn new(
         params: &DaemonParams,
         profile: &AircraftProfile,
         sites: &SiteSet,
         state: &VehicleState,
         air_roughness_mps: Option<f64>,
-        sink_factor: f64,
     ) -> Option<Self> {
         let pos = state.position?.value;
         let origin = state.reference.map(|r| r.origin).unwrap_or(Geodetic {
@@ -55,13 +56,19 @@ impl GlideContext {
             .iter()
             .flat_map(|s| Candidate::all_from_site(s, &frame, file_frame.as_ref()))
             .collect();
+        let sink_factor = roughness::sink_factor(
+            air_roughness_mps,
+            profile
+                .engine_out
+                .turbulence_sink_pct_per_mps
+                .unwrap_or(0.0),
+        );
         let setup = Setup::engine_out(params, profile, origin.alt_m).in_rough_air(sink_factor);
         Some(Self {
             setup,
             frame,
             candidates,
             air_roughness_mps,
-            sink_factor,
         })
     }
 

@@ -404,9 +404,9 @@ impl Executive {
         }
     }
 
-    /// Every clock frame feeds the autopilot's wind estimate to the mean
-    /// (repeated stamps change nothing).
-    fn observe_wind(&mut self, state: &VehicleState) {
+    /// Every clock frame feeds the autopilot's wind estimate to the mean and
+    /// the reported airspeed to the roughness (repeated stamps change nothing).
+    fn observe_air(&mut self, state: &VehicleState) {
         if let Some(w) = &state.wind {
             let v = w.value.vel_ned_mps;
             self.wind_mean.update([v.x, v.y], w.t_s);
@@ -442,18 +442,11 @@ impl Executive {
             MavSeverity::MAV_SEVERITY_CRITICAL,
             "ENGINE FAILURE, planning glide",
         );
-        self.observe_wind(state);
+        self.observe_air(state);
         let roughness_mps = state.t_s.and_then(|t| {
             self.roughness
                 .sigma_mps_as_of(t - roughness::BEFORE_DECLARATION_S)
         });
-        let sink_factor = roughness::sink_factor(
-            roughness_mps,
-            self.profile
-                .engine_out
-                .turbulence_sink_pct_per_mps
-                .unwrap_or(0.0),
-        );
         let Some(sites) = self.sites.as_ref().filter(|s| !s.sites.is_empty()) else {
             tracing::error!(
                 "engine failure but no landing sites are configured: nothing to fly to"
@@ -462,14 +455,8 @@ impl Executive {
             self.hand_back(HandBack::NoLandingSite, false);
             return;
         };
-        let Some(ctx) = GlideContext::new(
-            &self.params,
-            &self.profile,
-            sites,
-            state,
-            roughness_mps,
-            sink_factor,
-        ) else {
+        let Some(ctx) = GlideContext::new(&self.params, &self.profile, sites, state, roughness_mps)
+        else {
             tracing::error!("engine failure but no position: cannot plan");
             self.stage = Stage::HandedBack;
             self.hand_back(HandBack::NoLandingSite, false);
@@ -525,7 +512,7 @@ impl Executive {
                         "sites": sites_json,
                         "compute_time_s": r.plan.compute_time_s,
                         "air_roughness_mps": self.context.as_ref().and_then(|c| c.air_roughness_mps),
-                        "sink_factor": self.context.as_ref().map(|c| c.sink_factor),
+                        "sink_factor": self.context.as_ref().map(|c| c.setup.rough_air_sink_factor),
                     }),
                 );
                 let text = match (e.feasible, e.landing_time_s) {
@@ -908,7 +895,7 @@ impl Executive {
 
     /// Fresh attitude or position telemetry (a clock frame): one control step.
     pub fn on_clock(&mut self, state: &VehicleState, now: Instant) {
-        self.observe_wind(state);
+        self.observe_air(state);
         if self.stage != Stage::Gliding {
             return;
         }

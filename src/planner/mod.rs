@@ -265,7 +265,7 @@ impl FastTime {
         mut before_approach: Option<&mut BeforeApproach>,
     ) {
         let glider = &setup.glider;
-        let cruise_glider = &setup.cruise_glider();
+        let cruise_glider = &*setup.cruise_glider();
         let fine = glider.factors(setup.step_s);
         // Far above the runway in the cruise and the spiral nothing is decided
         // within a second: a coarser step there costs no accuracy that matters
@@ -926,7 +926,7 @@ pub fn footprint(
     rays: usize,
 ) -> Vec<[f64; 2]> {
     // A straight glide at altitude: the model of the cruise, in this air.
-    let glider = &setup.cruise_glider();
+    let glider = &*setup.cruise_glider();
     let dt = (setup.step_s * 5.0).min(1.0);
     (0..rays.max(3))
         .into_par_iter()

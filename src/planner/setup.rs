@@ -1,6 +1,8 @@
 //! Everything the planner and the path follower need, assembled once from the
 //! daemon parameters and the aircraft profile (the engine-out model D_j).
 
+use std::borrow::Cow;
+
 use crate::control::ControlConfig;
 use crate::guidance::GuidanceConfig;
 use crate::model::GliderParams;
@@ -115,10 +117,14 @@ impl Setup {
         self
     }
 
-    /// The model of the cruise and the loiter: `glider` in this air.
-    pub fn cruise_glider(&self) -> GliderParams {
+    /// The model of the cruise and the loiter: `glider` in this air (itself
+    /// in still air, without a copy: every fast-time flight asks for it).
+    pub fn cruise_glider(&self) -> Cow<'_, GliderParams> {
+        if self.rough_air_sink_factor == 1.0 {
+            return Cow::Borrowed(&self.glider);
+        }
         let mut g = self.glider.clone();
         g.polar = g.polar.with_sink_factor(self.rough_air_sink_factor);
-        g
+        Cow::Owned(g)
     }
 }
