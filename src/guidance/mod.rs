@@ -134,6 +134,12 @@ pub struct LandingGeometry {
     /// L₀, the shortest final.
     pub final_length_m: f64,
     pub flags: GuidanceFlags,
+    /// `runway.dir()` and `runway.right()`, once: every guidance step asks,
+    /// and their sines and cosines showed in the planner's profile.
+    #[serde(skip)]
+    pub runway_dir: Vector2<f64>,
+    #[serde(skip)]
+    pub runway_right: Vector2<f64>,
 }
 
 /// Ground speed along a track of direction `dir` for true airspeed `v_tas`
@@ -221,6 +227,8 @@ impl LandingGeometry {
             loiter_slope,
             final_length_m,
             flags,
+            runway_dir: runway.dir(),
+            runway_right: runway.right(),
         }
     }
 
@@ -488,8 +496,8 @@ impl Guidance {
     fn beside_final(&self, p: Vector2<f64>) -> bool {
         let g = &self.geometry;
         let (along, cross) = (
-            (p - g.approach_start_ne_m).dot(&g.runway.dir()),
-            (p - g.approach_start_ne_m).dot(&g.runway.right()),
+            (p - g.approach_start_ne_m).dot(&g.runway_dir),
+            (p - g.approach_start_ne_m).dot(&g.runway_right),
         );
         (0.0..=0.5 * g.final_length_m).contains(&along) && cross.abs() <= 2.0 * g.loiter_radius_m
     }
@@ -532,7 +540,7 @@ impl Guidance {
         let v_tas = k_tas * glider.best_glide_mps;
         let h_energy = h + ((v_now * v_now - v_tas * v_tas) / (2.0 * G_MPS2)).clamp(-50.0, 500.0);
         let hyst = self.cfg.hysteresis_m;
-        let dir = g.runway.dir();
+        let dir = g.runway_dir;
         // Height needed to glide straight to U and down the final; only
         // the cruise and the loiter ask (computed when they do).
         let need_direct = || {

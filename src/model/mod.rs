@@ -181,8 +181,12 @@ impl GliderParams {
     /// Equivalent sink rate at `v_eas` and bank `bank_rad`: the polar raised
     /// by the load factor, n^1.5 with n = 1/cos φ.
     pub fn sink_eas_mps(&self, v_eas: f64, bank_rad: f64) -> f64 {
-        let n = 1.0 / bank_rad.cos().abs().max(0.2);
-        self.polar.sink_mps(v_eas) * n * n.sqrt()
+        if bank_rad == 0.0 {
+            // n = 1 exactly: the same value without a cosine (wings-level
+            // sinks are asked for on every guidance step).
+            return self.polar.sink_mps(v_eas);
+        }
+        self.polar.sink_mps(v_eas) * load_factor_sink(bank_rad.cos())
     }
 
     /// True sink rate at `v_eas`, bank `bank_rad`, height `height_m`.
@@ -235,7 +239,8 @@ impl GliderState {
     /// Course over ground, from the last step's ground velocity.
     pub fn course_rad(&self) -> f64 {
         let [n, e] = self.vel_ne_mps;
-        if n.hypot(e) < 0.1 {
+        // Below 0.1 m/s over the ground, squared: no hypot in the hot loop.
+        if n * n + e * e < 0.01 {
             self.heading_rad
         } else {
             e.atan2(n)
@@ -295,16 +300,19 @@ pub fn step_with(
 
     let k_tas = p.tas_factor(s.height_m);
     let v_tas = v * k_tas;
+    // One sine and cosine of the bank for the sink and the turn rate.
+    let (sin_bank, cos_bank) = s.bank_rad.sin_cos();
     let climb_air = match u.flare_climb_mps {
         Some(climb) => climb,
         None => {
             // Energy: slowing down buys height (V·dV/g), speeding up costs it.
             let dv_tas = (v - v_old) * k_tas;
-            -p.sink_eas_mps(v, s.bank_rad) * k_tas - v_tas * dv_tas / (G_MPS2 * dt_s)
+            -p.polar.sink_mps(v) * load_factor_sink(cos_bank) * k_tas
+                - v_tas * dv_tas / (G_MPS2 * dt_s)
         }
     };
     // ψ̇ = g tan φ / V (coordinated turn).
-    s.heading_rad = wrap_pi(s.heading_rad + G_MPS2 * s.bank_rad.tan() / v_tas * dt_s);
+    s.heading_rad = wrap_pi(s.heading_rad + G_MPS2 * (sin_bank / cos_bank) / v_tas * dt_s);
     let v_h = (v_tas * v_tas - climb_air * climb_air).max(0.0).sqrt();
     let (sin_h, cos_h) = s.heading_rad.sin_cos();
     let vn = v_h * cos_h + wind_ne_mps[0];
@@ -315,6 +323,13 @@ pub fn step_with(
     s.height_m += s.climb_mps * dt_s;
     s.vel_ne_mps = [vn, ve];
     s.t_s += dt_s;
+}
+
+/// The sink's factor in a turn of bank cosine `cos_bank`: n^1.5 with the
+/// load factor n = 1/cos φ (capped at 5 g).
+fn load_factor_sink(cos_bank: f64) -> f64 {
+    let n = 1.0 / cos_bank.abs().max(0.2);
+    n * n.sqrt()
 }
 
 /// Vertical speed of the exponential flare at `height_agl_m` above the
