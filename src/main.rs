@@ -452,6 +452,7 @@ fn plan_json(plan: &masc::planner::Plan) -> serde_json::Value {
                 "reason": e.reason,
                 "wind_success_frac": e.wind_success_frac,
                 "touchdown": e.touchdown,
+                "phase_durations_s": phase_durations_json(&e.flight),
                 "compute_time_s": e.compute_time_s,
             })
         })
@@ -463,6 +464,13 @@ fn plan_json(plan: &masc::planner::Plan) -> serde_json::Value {
     })
 }
 
+fn phase_durations_json(f: &masc::planner::Flight) -> serde_json::Value {
+    let [cruise, loiter, approach, flare] = f.phase_durations_s();
+    serde_json::json!({
+        "cruise": cruise, "loiter": loiter, "approach": approach, "flare": flare,
+    })
+}
+
 fn print_plan(scenario: &Scenario, start: &masc::model::GliderState, plan: &masc::planner::Plan) {
     println!(
         "{}: engine out at t = {:.1} s, {:.0} m above the origin, heading {:.0}°",
@@ -471,17 +479,21 @@ fn print_plan(scenario: &Scenario, start: &masc::model::GliderState, plan: &masc
         start.height_m,
         start.heading_rad.to_degrees().rem_euclid(360.0)
     );
+    // The seconds in the cruise, the spiral and the approach with flare say
+    // why one site lands sooner than another.
     println!(
-        "{:<16} {:>8} {:>10} {:>10} {:>9} {:>9}  reason",
-        "site", "feasible", "landing_s", "margin_m", "winds_ok", "cpu_ms"
+        "{:<16} {:>8} {:>10} {:>22} {:>10} {:>9} {:>9}  reason",
+        "site", "feasible", "landing_s", "cruise/loiter/approach", "margin_m", "winds_ok", "cpu_ms"
     );
     for e in &plan.evaluations {
         let num = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.0}"));
+        let [cruise, loiter, approach, flare] = e.flight.phase_durations_s();
         println!(
-            "{:<16} {:>8} {:>10} {:>10} {:>9} {:>9.2}  {}",
+            "{:<16} {:>8} {:>10} {:>22} {:>10} {:>9} {:>9.2}  {}",
             e.site,
             if e.feasible { "yes" } else { "no" },
             num(e.landing_time_s),
+            format!("{cruise:.0}/{loiter:.0}/{:.0}", approach + flare),
             num(e.arrival_margin_m),
             e.wind_success_frac
                 .map_or("-".to_string(), |f| format!("{:.0}%", 100.0 * f)),

@@ -52,6 +52,22 @@ fn paper_table_3_sites_one_and_two_reachable_three_and_four_not() {
         let t = by(s).landing_time_s.unwrap();
         assert!((600.0..700.0).contains(&t), "{s}: {t} s");
     }
+    // Why: both lose the same height, and site 2's flight spends more of
+    // it in the spiral, which sinks faster than the straight glide.
+    let phases = |s: &str| by(s).flight.phase_durations_s();
+    for s in ["site1", "site2"] {
+        let total: f64 = phases(s).iter().sum();
+        let t = by(s).landing_time_s.unwrap();
+        assert!(
+            (total - t).abs() < 1e-6,
+            "{s}: phases {total} s, landing {t} s"
+        );
+    }
+    let ([cruise_1, loiter_1, ..], [cruise_2, loiter_2, ..]) = (phases("site1"), phases("site2"));
+    assert!(
+        loiter_2 > loiter_1 + 60.0 && cruise_2 < cruise_1 - 60.0,
+        "site1 cruise {cruise_1} s loiter {loiter_1} s; site2 {cruise_2} s, {loiter_2} s"
+    );
     let chosen = plan.chosen().unwrap();
     assert_eq!(
         chosen.site, "site2",

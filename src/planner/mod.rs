@@ -85,6 +85,20 @@ pub struct Flight {
     pub end_t_s: f64,
 }
 
+impl Flight {
+    /// Seconds flown in each phase, in the DAG's order (cruise, loiter,
+    /// approach, flare); a skipped phase has 0. Why one site lands sooner
+    /// than another: the spiral sinks faster than the straight glide.
+    pub fn phase_durations_s(&self) -> [f64; 4] {
+        let mut out = [0.0; 4];
+        for (i, &(phase, from_s)) in self.phases.iter().enumerate() {
+            let to_s = self.phases.get(i + 1).map_or(self.end_t_s, |p| p.1);
+            out[phase as usize] += (to_s - from_s).max(0.0);
+        }
+        out
+    }
+}
+
 /// Flies `start` to `runway` until touchdown or `t_max_s`. Guidance and the
 /// geometry use `wind_estimate_ne_mps`; the plant flies `plant_wind` (the same
 /// steady wind in the planner, the scenario's weather in `masc sim`).
