@@ -498,3 +498,79 @@ fn the_trimmed_flight_is_the_flight_its_pattern_flies_from_the_start() {
     assert_eq!(whole.phases, trimmed.phases);
     assert_eq!(whole.max_bank_rad, trimmed.max_bank_rad);
 }
+
+#[test]
+fn a_wind_sample_that_stops_early_is_counted_as_its_whole_flight() {
+    // Given sites 2–27 km around the paper's trial 1 start in a 6 m/s wind,
+    // each evaluated with 32 wind samples (which stop once the site is out
+    // of reach or the judge is bound to refuse them),
+    let sc = scenario("paper-t1-trial1.toml");
+    let (mut setup, _) = setup_for(&sc);
+    setup.wind_samples = 32;
+    let start = masc::sim::state_at_failure(&sc, &masc::model::weather::WindField::calm());
+    let wind = [-5.5, -2.4];
+    let mut sampler = setup.clone();
+    sampler.step_s *= masc::planner::SAMPLE_STEP_FACTOR;
+    sampler.touchdown_max_frac = 1.0;
+    let (mut partial, mut refused_by_margin) = (0, 0);
+    for i in 0..24 {
+        let a = i as f64 * 2.399_963;
+        let r = 2_000.0 + 1_100.0 * i as f64;
+        let c = masc::planner::Candidate {
+            name: format!("s{i}"),
+            runway: masc::guidance::Runway {
+                threshold_ne_m: nalgebra::Vector2::new(
+                    start.north_m + r * a.cos(),
+                    start.east_m + r * a.sin(),
+                ),
+                height_m: 140.0,
+                heading_rad: (i as f64 * 1.1) % std::f64::consts::TAU,
+                length_m: 1200.0,
+                width_m: 30.0,
+            },
+            cost_s: 0.0,
+        };
+        let e = masc::planner::evaluate(&setup, &start, wind, &c);
+        // when every sample is flown whole with the evaluated pattern and
+        // judged as the evaluation judges it,
+        let fresh = masc::planner::Pattern::fresh(&setup, &start, c.runway, wind);
+        let (pattern, _) = masc::planner::trimmed_flight(&setup, &start, fresh, wind);
+        let mut lands = 0;
+        for w in masc::planner::wind_samples(wind, 32) {
+            let f = masc::planner::fly_pattern(
+                &sampler,
+                &start,
+                pattern.clone(),
+                &mut |_| w,
+                &mut |_, _, _| masc::model::weather::WindSample {
+                    ne_mps: w,
+                    up_mps: 0.0,
+                },
+                start.t_s + setup.max_glide_time_s,
+                f64::INFINITY,
+            );
+            if masc::planner::judge(&sampler, &f, &c.runway).is_none() {
+                lands += 1;
+            }
+            if f.margin_m.is_some_and(|m| m < setup.arrival_margin_min_m) {
+                refused_by_margin += 1;
+            }
+        }
+        // then the share that lands is the evaluation's.
+        let frac = e.wind_success_frac.unwrap();
+        assert_eq!(
+            lands as f64 / 32.0,
+            frac,
+            "{}: {lands} of 32 land whole",
+            c.name
+        );
+        partial += usize::from(frac > 0.0 && frac < 1.0);
+    }
+    // The early stops were exercised: some sites split their samples, and
+    // some samples' margins were below the minimum (where they stop).
+    assert!(partial >= 3, "{partial} sites with a split verdict");
+    assert!(
+        refused_by_margin >= 10,
+        "{refused_by_margin} refused by their margin"
+    );
+}

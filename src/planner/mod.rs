@@ -178,8 +178,11 @@ struct FastTime {
     t_max_s: f64,
     record_every_s: f64,
     /// A flight that only has to say "lands" or "does not" (a wind
-    /// sample) stops as soon as the site is [`beyond_reach`] in this wind
-    /// before its approach.
+    /// sample) stops, without a touchdown, as soon as the site is
+    /// [`beyond_reach`] in this wind before its approach, or the judge is
+    /// bound to refuse it ([`refused_whatever_follows`]: a fifth of the
+    /// samples' flying in the 100-site bench was past an arrival margin
+    /// already too small).
     give_up_in_wind: Option<[f64; 2]>,
 }
 
@@ -290,6 +293,7 @@ impl FastTime {
                 .max(setup.step_s),
         );
         let runway = self.flight.geometry.runway;
+        let verdict_only = self.give_up_in_wind.is_some();
         let mut steps = 0u32;
         while self.s.t_s < self.t_max_s {
             steps = steps.wrapping_add(1);
@@ -366,6 +370,9 @@ impl FastTime {
                     airspeed_mps: s.airspeed_mps,
                     bank_rad: s.bank_rad,
                 });
+                break;
+            }
+            if verdict_only && refused_whatever_follows(setup, flight, guidance.margin_m()) {
                 break;
             }
         }
@@ -470,19 +477,8 @@ pub fn judge(setup: &Setup, flight: &Flight, runway: &Runway) -> Option<Infeasib
             after_s: flight.end_t_s - flight.track.first().map_or(0.0, |p| p.t_s),
         });
     };
-    let min_v = setup.min_airspeed_frac_of_stall * setup.glider.stall_speed_mps;
-    if flight.min_airspeed_mps < min_v - 1e-6 {
-        return Some(Infeasible::EnvelopeViolated {
-            what: format!(
-                "airspeed {:.1} m/s below {:.1} m/s",
-                flight.min_airspeed_mps, min_v
-            ),
-        });
-    }
-    if flight.max_bank_rad > setup.glider.bank_max_rad + 1e-6 {
-        return Some(Infeasible::EnvelopeViolated {
-            what: format!("bank {:.1}°", flight.max_bank_rad.to_degrees()),
-        });
+    if let Some(v) = envelope_left(setup, flight) {
+        return Some(v);
     }
     if td.along_m < 0.0 {
         return Some(Infeasible::LandsShort { by_m: -td.along_m });
@@ -503,15 +499,43 @@ pub fn judge(setup: &Setup, flight: &Flight, runway: &Runway) -> Option<Infeasib
             crab_deg: td.heading_err_rad.to_degrees(),
         });
     }
-    if let Some(m) = flight.margin_m {
-        if m < setup.arrival_margin_min_m {
-            return Some(Infeasible::MarginTooSmall {
-                margin_m: m,
-                min_m: setup.arrival_margin_min_m,
-            });
-        }
+    margin_too_small(setup, flight.margin_m)
+}
+
+/// The envelope left so far in `flight` (what a later part of the flight
+/// cannot undo).
+fn envelope_left(setup: &Setup, flight: &Flight) -> Option<Infeasible> {
+    let min_v = setup.min_airspeed_frac_of_stall * setup.glider.stall_speed_mps;
+    if flight.min_airspeed_mps < min_v - 1e-6 {
+        return Some(Infeasible::EnvelopeViolated {
+            what: format!(
+                "airspeed {:.1} m/s below {:.1} m/s",
+                flight.min_airspeed_mps, min_v
+            ),
+        });
+    }
+    if flight.max_bank_rad > setup.glider.bank_max_rad + 1e-6 {
+        return Some(Infeasible::EnvelopeViolated {
+            what: format!("bank {:.1}°", flight.max_bank_rad.to_degrees()),
+        });
     }
     None
+}
+
+/// The arrival margin (set once, at the loiter entry or the direct final)
+/// below the minimum.
+fn margin_too_small(setup: &Setup, margin_m: Option<f64>) -> Option<Infeasible> {
+    let m = margin_m?;
+    (m < setup.arrival_margin_min_m).then_some(Infeasible::MarginTooSmall {
+        margin_m: m,
+        min_m: setup.arrival_margin_min_m,
+    })
+}
+
+/// [`judge`] will refuse `flight` whatever it does from here: a wind
+/// sample, which only has to say "lands" or "does not", stops there.
+fn refused_whatever_follows(setup: &Setup, flight: &Flight, margin_m: Option<f64>) -> bool {
+    margin_too_small(setup, margin_m).is_some() || envelope_left(setup, flight).is_some()
 }
 
 /// A site to evaluate: its runway and ranking cost.
