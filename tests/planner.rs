@@ -125,6 +125,19 @@ fn site_four_follows_the_glide_ratio() {
     let (_, plan) = masc::sim::plan_scenario(&setup, &sc);
     let site4 = plan.evaluations.iter().find(|e| e.site == "site4").unwrap();
     assert!(site4.feasible, "{:?}", site4.reason);
+    // And below, flown straight in, it lands short by less the better the
+    // glide: the shortfall follows the glide ratio (1606, 1184, 539 m).
+    let mut last_short_m = f64::INFINITY;
+    for ld in [9.4, 9.6, 9.8] {
+        setup.glider.polar = masc::model::Polar::new(35.0, ld, &[], &[]);
+        let (_, plan) = masc::sim::plan_scenario(&setup, &sc);
+        let site4 = plan.evaluations.iter().find(|e| e.site == "site4").unwrap();
+        let Some(Infeasible::LandsShort { by_m }) = site4.infeasible else {
+            panic!("L/D {ld}: {:?}", site4.reason);
+        };
+        assert!(by_m < last_short_m - 200.0, "L/D {ld}: short by {by_m} m");
+        last_short_m = by_m;
+    }
 }
 
 #[test]
