@@ -180,9 +180,9 @@ struct FastTime {
     /// A flight that only has to say "lands" or "does not" (a wind
     /// sample) stops, without a touchdown, as soon as the site is
     /// [`beyond_reach`] in this wind before its approach, or the judge is
-    /// bound to refuse it ([`refused_whatever_follows`]: a fifth of the
-    /// samples' flying in the 100-site bench was past an arrival margin
-    /// already too small).
+    /// bound to refuse it ([`refused_whatever_follows`]; in the 100-site
+    /// bench that cut the samples' work by a sixth, most of it flown past
+    /// an arrival margin already too small).
     give_up_in_wind: Option<[f64; 2]>,
 }
 
