@@ -2,6 +2,8 @@
 
 mod common;
 
+use masc::guidance::Runway;
+use masc::model::GliderState;
 use masc::params::{AircraftProfile, Scenario};
 use masc::planner::{Infeasible, Setup};
 use masc::report::Outcome;
@@ -26,6 +28,44 @@ fn setup_for(scenario: &Scenario) -> (Setup, AircraftProfile) {
 
 fn scenario(name: &str) -> Scenario {
     Scenario::load(&common::root().join("params/scenarios").join(name)).unwrap()
+}
+
+/// `pattern` flown from `start` in the steady `wind`, known exactly, for up
+/// to `max_s`, whole (none of the wind samples' early stops).
+fn fly_whole_in(
+    setup: &Setup,
+    start: &GliderState,
+    pattern: masc::planner::Pattern,
+    wind: [f64; 2],
+    max_s: f64,
+) -> masc::planner::Flight {
+    masc::planner::fly_pattern(
+        setup,
+        start,
+        pattern,
+        &mut |_| wind,
+        &mut |_, _, _| masc::model::weather::WindSample {
+            ne_mps: wind,
+            up_mps: 0.0,
+        },
+        start.t_s + max_s,
+        f64::INFINITY,
+    )
+}
+
+/// A 1200 × 30 m runway 140 m up, `r_m` from `start` at bearing `a_rad`,
+/// heading `heading_rad`.
+fn runway_around(start: &GliderState, r_m: f64, a_rad: f64, heading_rad: f64) -> Runway {
+    Runway {
+        threshold_ne_m: nalgebra::Vector2::new(
+            start.north_m + r_m * a_rad.cos(),
+            start.east_m + r_m * a_rad.sin(),
+        ),
+        height_m: 140.0,
+        heading_rad,
+        length_m: 1200.0,
+        width_m: 30.0,
+    }
 }
 
 #[test]
@@ -303,17 +343,7 @@ fn the_reach_bound_never_prunes_a_site_that_can_be_reached() {
     let mut pruned = 0;
     for i in 0..60 {
         let a = i as f64 * 2.399_963;
-        let r = 15_000.0 + 400.0 * i as f64;
-        let runway = masc::guidance::Runway {
-            threshold_ne_m: nalgebra::Vector2::new(
-                start.north_m + r * a.cos(),
-                start.east_m + r * a.sin(),
-            ),
-            height_m: 140.0,
-            heading_rad: a,
-            length_m: 1200.0,
-            width_m: 30.0,
-        };
+        let runway = runway_around(&start, 15_000.0 + 400.0 * i as f64, a, a);
         for w in [[0.0, 0.0], [8.0 * a.cos(), 8.0 * a.sin()], [-8.0, 3.0]] {
             if masc::planner::beyond_reach(&setup, &start, w, &runway) {
                 pruned += 1;
@@ -440,18 +470,7 @@ fn the_downwind_trim_puts_the_touchdown_at_the_aimed_point() {
     let target_m = setup.guidance.touchdown_frac * runway.length_m;
     for wind in [along_wind, [-along_wind[0], -along_wind[1]]] {
         let placed = masc::planner::Pattern::fresh(&setup, &start, runway, [0.0, 0.0]);
-        let untrimmed = masc::planner::fly_pattern(
-            &setup,
-            &start,
-            placed.clone(),
-            &mut |_| wind,
-            &mut |_, _, _| masc::model::weather::WindSample {
-                ne_mps: wind,
-                up_mps: 0.0,
-            },
-            start.t_s + 1800.0,
-            f64::INFINITY,
-        );
+        let untrimmed = fly_whole_in(&setup, &start, placed.clone(), wind, 1800.0);
         // when the planner trims the downwind leg from its fast-time flight,
         let (trimmed_pattern, trimmed) =
             masc::planner::trimmed_flight(&setup, &start, placed, wind);
@@ -528,19 +547,10 @@ fn a_wind_sample_that_stops_early_is_counted_as_its_whole_flight() {
     let (mut partial, mut refused_by_margin) = (0, 0);
     for i in 0..24 {
         let a = i as f64 * 2.399_963;
-        let r = 2_000.0 + 1_100.0 * i as f64;
+        let heading = (i as f64 * 1.1) % std::f64::consts::TAU;
         let c = masc::planner::Candidate {
             name: format!("s{i}"),
-            runway: masc::guidance::Runway {
-                threshold_ne_m: nalgebra::Vector2::new(
-                    start.north_m + r * a.cos(),
-                    start.east_m + r * a.sin(),
-                ),
-                height_m: 140.0,
-                heading_rad: (i as f64 * 1.1) % std::f64::consts::TAU,
-                length_m: 1200.0,
-                width_m: 30.0,
-            },
+            runway: runway_around(&start, 2_000.0 + 1_100.0 * i as f64, a, heading),
             cost_s: 0.0,
         };
         let e = masc::planner::evaluate(&setup, &start, wind, &c);
@@ -550,18 +560,7 @@ fn a_wind_sample_that_stops_early_is_counted_as_its_whole_flight() {
         let (pattern, _) = masc::planner::trimmed_flight(&setup, &start, fresh, wind);
         let mut lands = 0;
         for w in masc::planner::wind_samples(wind, 32) {
-            let f = masc::planner::fly_pattern(
-                &sampler,
-                &start,
-                pattern.clone(),
-                &mut |_| w,
-                &mut |_, _, _| masc::model::weather::WindSample {
-                    ne_mps: w,
-                    up_mps: 0.0,
-                },
-                start.t_s + setup.max_glide_time_s,
-                f64::INFINITY,
-            );
+            let f = fly_whole_in(&sampler, &start, pattern.clone(), w, setup.max_glide_time_s);
             if masc::planner::judge(&sampler, &f, &c.runway).is_none() {
                 lands += 1;
             }

@@ -186,7 +186,14 @@ impl GliderParams {
             // sinks are asked for on every guidance step).
             return self.polar.sink_mps(v_eas);
         }
-        self.polar.sink_mps(v_eas) * load_factor_sink(bank_rad.cos())
+        self.sink_eas_at_cos(v_eas, bank_rad.cos())
+    }
+
+    /// [`GliderParams::sink_eas_mps`] with the bank's cosine at hand (the
+    /// model step has it); the load factor is capped at 5 g.
+    fn sink_eas_at_cos(&self, v_eas: f64, cos_bank: f64) -> f64 {
+        let n = 1.0 / cos_bank.abs().max(0.2);
+        self.polar.sink_mps(v_eas) * (n * n.sqrt())
     }
 
     /// True sink rate at `v_eas`, bank `bank_rad`, height `height_m`.
@@ -307,8 +314,7 @@ pub fn step_with(
         None => {
             // Energy: slowing down buys height (V·dV/g), speeding up costs it.
             let dv_tas = (v - v_old) * k_tas;
-            -p.polar.sink_mps(v) * load_factor_sink(cos_bank) * k_tas
-                - v_tas * dv_tas / (G_MPS2 * dt_s)
+            -p.sink_eas_at_cos(v, cos_bank) * k_tas - v_tas * dv_tas / (G_MPS2 * dt_s)
         }
     };
     // ψ̇ = g tan φ / V (coordinated turn).
@@ -323,13 +329,6 @@ pub fn step_with(
     s.height_m += s.climb_mps * dt_s;
     s.vel_ne_mps = [vn, ve];
     s.t_s += dt_s;
-}
-
-/// The sink's factor in a turn of bank cosine `cos_bank`: n^1.5 with the
-/// load factor n = 1/cos φ (capped at 5 g).
-fn load_factor_sink(cos_bank: f64) -> f64 {
-    let n = 1.0 / cos_bank.abs().max(0.2);
-    n * n.sqrt()
 }
 
 /// Vertical speed of the exponential flare at `height_agl_m` above the
