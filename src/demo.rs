@@ -129,7 +129,8 @@ pub fn run(args: &DemoArgs) -> Result<Value, DemoError> {
             what: "the runtime".into(),
             source,
         })?;
-    let failure_at_s = scenario.failure.at_s;
+    // No failure: the whole track is flown with the engine.
+    let failure_at_s = scenario.failure_at_s().unwrap_or(f64::INFINITY);
     let (session, status) = runtime.block_on(async {
         let link = Link::spawn(
             format!("udpin:127.0.0.1:{port}")

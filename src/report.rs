@@ -33,7 +33,8 @@ pub struct RunReport {
     pub outcome: Outcome,
     /// The runway whose rectangle holds the touchdown point.
     pub site: Option<String>,
-    pub failure_t_s: f64,
+    /// When the engine failed, simulated s; `null`: it never did.
+    pub failure_t_s: Option<f64>,
     pub touchdown: Option<TouchdownReport>,
     pub min_airspeed_mps: f64,
     pub max_bank_deg: f64,

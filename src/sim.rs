@@ -23,12 +23,13 @@ pub fn candidates(scenario: &Scenario) -> Vec<Candidate> {
 }
 
 /// The state at the failure: the initial state flown straight and level with
-/// the engine for `failure.at_s` (the bridge's cruise mode does the same).
+/// the engine for `failure.at_s` (the bridge's cruise mode does the same);
+/// a scenario without a failure is planned as if the engine stopped at once.
 pub fn state_at_failure(scenario: &Scenario, weather: &WindField) -> GliderState {
     let i = &scenario.initial;
     let heading = wrap_pi(scenario.initial_heading_rad());
     let w = weather.mean_ne_mps(i.height_m);
-    let t = scenario.failure.at_s;
+    let t = scenario.failure_at_s().unwrap_or(0.0);
     // Level cruise: true airspeed at the start height; the wind drifts the track.
     let v_tas =
         crate::model::atmosphere::tas_from_eas(i.airspeed_mps, scenario.origin.alt_m + i.height_m);
@@ -120,7 +121,7 @@ pub fn simulate(setup: &Setup, scenario: &Scenario, profile: &AircraftProfile) -
         backend: "masc-sim".into(),
         outcome: Outcome::Timeout,
         site: None,
-        failure_t_s: scenario.failure.at_s,
+        failure_t_s: Some(scenario.failure_at_s().unwrap_or(0.0)),
         touchdown: None,
         min_airspeed_mps: start.airspeed_mps,
         max_bank_deg: 0.0,

@@ -39,6 +39,8 @@ fn declared(name: &str, with_rpm: bool) -> Option<f64> {
             armed: true,
             on_ground: false,
             height_agl_m: Some(r[5]),
+            // Flown over sea-level ground: the height is the altitude.
+            altitude_msl_m: Some(r[5]),
         };
         if let Some(tr) = m.update(&inp) {
             if tr.to == Health::Failed && failed.is_none() {

@@ -40,6 +40,11 @@ pub struct CampaignArgs {
     pub n: usize,
     pub seed: u64,
     pub backend: Backend,
+    /// The autopilot face (ArduPlane publishes RPM, PX4 does not).
+    pub face: crate::face::FaceKind,
+    /// Stop each case [`DETECTION_ONLY_AFTER_S`] after the failure: only
+    /// the detection latency is measured (`detection.md`).
+    pub detection_only: bool,
     pub params: PathBuf,
     pub out_dir: PathBuf,
     /// Fly only these case indices (empty: all `n`), to re-fly the failures
@@ -132,6 +137,17 @@ const LOGS_DIR: &str = "logs";
 /// The flight logs' period, s.
 const LOG_PERIOD_S: f64 = 0.1;
 
+/// A detection-only case is flown this long past the failure, s.
+pub const DETECTION_ONLY_AFTER_S: f64 = 20.0;
+
+/// Ends a run at a given bridge time.
+struct StopAt(f64);
+impl inprocess::LinkFault for StopAt {
+    fn stop(&mut self, t_s: f64) -> bool {
+        t_s >= self.0
+    }
+}
+
 /// Flies one case.
 fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
     let seed = args.seed.wrapping_mul(1_000_003).wrapping_add(index as u64);
@@ -148,6 +164,7 @@ fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
     let stall = profile.engine_out.stall_speed_mps;
     let session = Session::with_aircraft(p, profile.clone(), Some(sites));
     let mut opts = BridgeOptions {
+        face: args.face,
         log_period_s: args.flight_logs.then_some(LOG_PERIOD_S),
         ..BridgeOptions::default()
     };
@@ -158,7 +175,12 @@ fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
             Bridge::jsbsim(scenario.clone(), profile, &opts, python).map_err(|e| e.to_string())?
         }
     };
-    let run = inprocess::fly(bridge, session);
+    let run = if args.detection_only {
+        let end = scenario.failure_at_s().unwrap_or(0.0) + DETECTION_ONLY_AFTER_S;
+        inprocess::fly_with(bridge, session, &mut StopAt(end))
+    } else {
+        inprocess::fly(bridge, session)
+    };
     if args.flight_logs {
         let log_file = args
             .out_dir
@@ -186,7 +208,7 @@ fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
             .is_some_and(|a| a.iter().any(|s| s["feasible"] == true))
     });
     let intended = run.intended_site();
-    let failure_vehicle_s = crate::BOOT_OFFSET_S + scenario.failure.at_s;
+    let failure_vehicle_s = crate::BOOT_OFFSET_S + scenario.failure_at_s().unwrap_or(0.0);
     let detection_s = run
         .events
         .iter()
@@ -379,6 +401,14 @@ pub fn run(args: &CampaignArgs) -> Result<Vec<CaseResult>, String> {
         serde_json::to_string_pretty(&results).map_err(|e| e.to_string())?,
     )
     .map_err(|e| e.to_string())?;
+    if args.detection_only {
+        std::fs::write(
+            args.out_dir.join("detection.md"),
+            detection_summary(args, &results),
+        )
+        .map_err(|e| e.to_string())?;
+        return Ok(results);
+    }
     draw_touchdowns(&args.out_dir.join("touchdowns.svg"), &results)?;
     draw_prediction(&args.out_dir.join("prediction.svg"), &results)?;
     std::fs::write(
@@ -387,6 +417,54 @@ pub fn run(args: &CampaignArgs) -> Result<Vec<CaseResult>, String> {
     )
     .map_err(|e| e.to_string())?;
     Ok(results)
+}
+
+/// The detection latencies of a detection-only campaign.
+fn detection_summary(args: &CampaignArgs, r: &[CaseResult]) -> String {
+    let lat: Vec<f64> = r.iter().filter_map(|c| c.detection_s).collect();
+    let missed: Vec<usize> = r
+        .iter()
+        .filter(|c| c.detection_s.is_none())
+        .map(|c| c.index)
+        .collect();
+    let mut worst: Vec<&CaseResult> = r.iter().filter(|c| c.detection_s.is_some()).collect();
+    worst.sort_by(|a, b| {
+        let key = |c: &&CaseResult| c.detection_s.unwrap_or(f64::NAN);
+        key(b).total_cmp(&key(a))
+    });
+    let mut s = format!(
+        "# Detection latency: {} engine-out cases, seed {}, {} face
+
+         Declared in {} of {} ({} not within {DETECTION_ONLY_AFTER_S} s: {missed:?}).
+         Latency from the engine stop to `engine_failure`: median {:.2} s, p95 {:.2} s, worst {:.2} s.
+
+         | case | latency | turbulence | file |
+|---|---|---|---|
+",
+        r.len(),
+        args.seed,
+        match args.face {
+            crate::face::FaceKind::ArduPlane => "ArduPlane (RPM)",
+            crate::face::FaceKind::Px4 => "PX4 (no RPM)",
+        },
+        lat.len(),
+        r.len(),
+        missed.len(),
+        quantile(lat.clone(), 0.5),
+        quantile(lat.clone(), 0.95),
+        quantile(lat, 1.0),
+    );
+    for c in worst.iter().take(5) {
+        let _ = writeln!(
+            s,
+            "| {} | {:.2} s | {:.1} % | {} |",
+            c.index,
+            c.detection_s.unwrap_or(f64::NAN),
+            c.turbulence_pct,
+            c.scenario_file.display()
+        );
+    }
+    s
 }
 
 fn pct(x: f64) -> String {

@@ -20,6 +20,7 @@ use std::collections::BTreeMap;
 
 use masc::link::commands::STATUSTEXT_MAX_BYTES;
 use masc::link::{ComponentAddr, Flavour, MavMessage};
+use masc::params::scenario::{Manoeuvre, ManoeuvreKind};
 use masc::telemetry::mode::{self, arduplane, px4};
 use masc::units::{wrap_pi, G_MPS2};
 use mavlink::dialects::ardupilotmega::*;
@@ -76,6 +77,11 @@ const ARDUPLANE_MAX_RATE_HZ: f64 = 40.0;
 const DEFAULT_RATE_HZ: f64 = 1.0;
 /// Loiter radius of the autopilot's own loiter, m.
 const LOITER_RADIUS_M: f64 = 60.0;
+/// How fast the autopilot moves the throttle, per s (ArduPlane's
+/// THR_SLEWRATE default, 100 %/s).
+const THROTTLE_SLEW_PER_S: f64 = 1.0;
+/// Throttle per m/s of airspeed below the cruise speed, the face's TECS.
+const TECS_THROTTLE_PER_MPS: f64 = 0.05;
 
 /// Counters a test reads.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -124,7 +130,11 @@ pub struct Face {
     // The aircraft's own plan before the failure.
     cruise_heading_rad: f64,
     engine_failed: bool,
+    /// The throttle commanded (published and flown), 0–1.
     throttle_frac: f64,
+    last_demand_t_s: Option<f64>,
+    /// The scenario's manoeuvres, flown in AUTO and LOITER while the engine runs.
+    manoeuvres: Vec<Manoeuvre>,
     out: Vec<MavMessage>,
     pub stats: FaceStats,
     /// Mode changes, (vehicle time, mode name), for tests.
@@ -186,6 +196,8 @@ impl Face {
             cruise_heading_rad,
             engine_failed: false,
             throttle_frac: cfg.cruise_throttle_frac,
+            last_demand_t_s: None,
+            manoeuvres: Vec::new(),
             out: Vec::new(),
             stats: FaceStats::default(),
             mode_log: Vec::new(),
@@ -219,14 +231,32 @@ impl Face {
     }
 
     pub fn engine_failed(&mut self) {
+        // Nothing in the autopilot notices: TECS opens the throttle (at its
+        // slew rate, see `demand`).
         self.engine_failed = true;
-        // Nothing in the autopilot notices: TECS asks for full throttle.
-        self.throttle_frac = 1.0;
     }
 
     pub fn engine_restored(&mut self) {
         self.engine_failed = false;
-        self.throttle_frac = self.cfg.cruise_throttle_frac;
+    }
+
+    /// The level-cruise throttle of the plant flown (its trim).
+    pub fn set_cruise_throttle(&mut self, frac: f64) {
+        self.cfg.cruise_throttle_frac = frac;
+        self.throttle_frac = frac;
+    }
+
+    /// What the autopilot flies before any failure (the scenario's `[[manoeuvre]]`).
+    pub fn set_manoeuvres(&mut self, manoeuvres: Vec<Manoeuvre>) {
+        self.manoeuvres = manoeuvres;
+    }
+
+    fn manoeuvre_at(&self, t_s: f64) -> Option<Manoeuvre> {
+        if self.engine_failed {
+            return None;
+        }
+        // `t_s` is the scenario's clock, as the manoeuvres are.
+        self.manoeuvres.iter().find(|m| m.active_at(t_s)).copied()
     }
 
     pub fn set_landed(&mut self) {
@@ -534,7 +564,7 @@ impl Face {
             (1.5 * wrap_pi(target - course)).clamp(-0.44, 0.44)
         };
         let guided = self.guided();
-        let (mut bank, pitch) = match self.kind {
+        let (bank, pitch) = match self.kind {
             FaceKind::ArduPlane if guided => {
                 let fresh = |f: Option<(f64, f64)>| {
                     f.filter(|(_, at)| t_s - at < ARDUPLANE_GUIDED_TIMEOUT_S)
@@ -594,7 +624,7 @@ impl Face {
             }
             _ => {
                 let name = self.mode_name();
-                match name.as_str() {
+                let (bank, pitch) = match name.as_str() {
                     "AUTO" | "AUTO.MISSION" | "CRUISE" | "FBWB" => {
                         (heading_hold(self.cruise_heading_rad, 0.5), hold)
                     }
@@ -602,27 +632,70 @@ impl Face {
                         (loiter(self.loiter_center_ne_m), hold)
                     }
                     // A pilot flying: wings level at best glide.
-                    _ => (0.0, PitchDemand::Glide),
+                    _ => return self.finish_demand(t_s, truth, 0.0, PitchDemand::Glide, None),
+                };
+                // The scenario's manoeuvres, flown by the autopilot's own loops.
+                match self.manoeuvre_at(t_s) {
+                    Some(m) => {
+                        let speed = PitchDemand::Speed {
+                            airspeed_sp_mps: self.cfg.cruise_airspeed_mps,
+                        };
+                        let (bank, pitch) = match m.kind {
+                            ManoeuvreKind::Turn => (m.bank_deg.to_radians(), pitch),
+                            ManoeuvreKind::Climb | ManoeuvreKind::Descent => (bank, speed),
+                            ManoeuvreKind::Throttle => (bank, pitch),
+                        };
+                        return self.finish_demand(t_s, truth, bank, pitch, m.throttle());
+                    }
+                    None => (bank, pitch),
                 }
             }
         };
+        self.finish_demand(t_s, truth, bank, pitch, None)
+    }
+
+    /// The bank limit, the statistics and the throttle, common to every mode:
+    /// `throttle_sp` is a manoeuvre's throttle (else cruise, or full once
+    /// the engine has failed, or PX4's thrust setpoint in OFFBOARD).
+    fn finish_demand(
+        &mut self,
+        t_s: f64,
+        truth: &Truth,
+        mut bank: f64,
+        pitch: PitchDemand,
+        throttle_sp: Option<f64>,
+    ) -> Demand {
+        let guided = self.guided();
         let limit = self.bank_limit_rad(truth.airspeed_mps);
         bank = bank.clamp(-limit, limit);
         if guided && self.kind == FaceKind::ArduPlane && self.forced_yaw {
             self.stats.rudder_forced_s += crate::plant::STEP_S;
         }
         self.stats.max_bank_sp_rad = self.stats.max_bank_sp_rad.max(bank.abs());
-        let throttle = if self.kind == FaceKind::Px4 && guided {
-            self.throttle_frac
-        } else if self.engine_failed {
-            1.0
-        } else {
-            self.cfg.cruise_throttle_frac
-        };
+        let dt_s = self
+            .last_demand_t_s
+            .map_or(0.0, |t0| (t_s - t0).clamp(0.0, 1.0));
+        self.last_demand_t_s = Some(t_s);
+        if !(self.kind == FaceKind::Px4 && guided) {
+            // OFFBOARD sets the thrust itself; everywhere else the
+            // autopilot's energy controller moves the lever at its slew rate.
+            let target = if self.engine_failed {
+                1.0
+            } else {
+                // TECS: the cruise throttle, trimmed on the airspeed error.
+                throttle_sp.unwrap_or_else(|| {
+                    let speed_err = self.cfg.cruise_airspeed_mps - truth.airspeed_mps;
+                    (self.cfg.cruise_throttle_frac + TECS_THROTTLE_PER_MPS * speed_err)
+                        .clamp(0.0, 1.0)
+                })
+            };
+            let step = THROTTLE_SLEW_PER_S * dt_s;
+            self.throttle_frac += (target - self.throttle_frac).clamp(-step, step);
+        }
         Demand {
             bank_sp_rad: bank,
             pitch,
-            throttle_frac: throttle,
+            throttle_frac: self.throttle_frac,
         }
     }
 

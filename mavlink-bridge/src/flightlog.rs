@@ -43,6 +43,7 @@ pub fn to_csv(rows: &[LogRow]) -> String {
             }
             PitchDemand::HoldHeight { .. } => (String::new(), "hold_height"),
             PitchDemand::Glide => (String::new(), "glide"),
+            PitchDemand::Speed { .. } => (String::new(), "speed"),
         };
         let _ = writeln!(
             csv,

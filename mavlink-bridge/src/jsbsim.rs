@@ -400,6 +400,10 @@ impl Plant for Jsbsim {
         self.milspec
     }
 
+    fn cruise_throttle_frac(&self) -> Option<f64> {
+        Some(self.loops.cruise_throttle)
+    }
+
     fn name(&self) -> &'static str {
         "jsbsim"
     }

@@ -5,6 +5,7 @@
 
 pub mod campaign;
 pub mod face;
+pub mod false_alarms;
 pub mod flightlog;
 pub mod inprocess;
 pub mod jsbsim;

@@ -39,6 +39,9 @@ pub const HOLD_K_H: f64 = 0.004;
 pub const HOLD_K_VZ: f64 = 0.03;
 /// Airspeed by pitch when the engine cannot help, rad per m/s.
 pub const SPEED_K: f64 = 0.02;
+/// With the engine running, height is held down to this far below the
+/// airspeed asked for, m/s; below it speed comes first.
+pub const HOLD_SPEED_MARGIN_MPS: f64 = 5.0;
 
 /// What the loops measure.
 #[derive(Debug, Clone, Copy)]
@@ -90,18 +93,26 @@ impl AttitudeLoops {
             }
             PitchDemand::HoldHeight { airspeed_sp_mps } => {
                 let h0 = *self.hold_height_m.get_or_insert(t.height_m);
-                let base = if t.engine_running {
-                    self.pitch_trim_rad
+                // Below the airspeed asked for (no thrust, or too little: a
+                // chop to idle) the nose comes down and trades height for
+                // speed, as TECS does when the throttle cannot help.
+                let floor = if t.engine_running {
+                    airspeed_sp_mps - HOLD_SPEED_MARGIN_MPS
                 } else {
-                    // No thrust: the nose comes up to hold height, speed bleeds
-                    // until the floor, then it trades height for speed.
-                    self.pitch_trim_rad + SPEED_K * (t.airspeed_mps - airspeed_sp_mps).min(0.0)
+                    airspeed_sp_mps
                 };
+                let base = self.pitch_trim_rad + SPEED_K * (t.airspeed_mps - floor).min(0.0);
                 base + HOLD_K_H * (h0 - t.height_m) - HOLD_K_VZ * t.climb_mps
             }
             PitchDemand::Glide => {
                 self.hold_height_m = None;
                 self.best_glide_pitch_rad + SPEED_K * (t.airspeed_mps - self.best_glide_mps)
+            }
+            PitchDemand::Speed { airspeed_sp_mps } => {
+                // From level-cruise trim: more power than level flight needs
+                // makes speed, which the nose turns into climb.
+                self.hold_height_m = None;
+                self.pitch_trim_rad + SPEED_K * (t.airspeed_mps - airspeed_sp_mps)
             }
         }
         .clamp((-25f64).to_radians(), 20f64.to_radians());
@@ -123,9 +134,12 @@ impl AttitudeLoops {
         // Coordinated turn: the yaw rate of a level turn at this bank, and no sideslip.
         let r_turn = G_MPS2 * t.roll_rad.tan() / t.true_airspeed_mps.max(5.0);
         let rudder = (-YAW_K_BETA * t.beta_rad + YAW_K_R * (r_turn - r)).clamp(-1.0, 1.0);
+        // The autopilot's own modes fly the throttle it commands (the face
+        // publishes that same figure); a pitch target or a pilot's glide
+        // with a running engine never more than cruise.
         let throttle = if t.engine_running {
             match d.pitch {
-                PitchDemand::HoldHeight { .. } => self.cruise_throttle,
+                PitchDemand::HoldHeight { .. } | PitchDemand::Speed { .. } => d.throttle_frac,
                 _ => d.throttle_frac.min(self.cruise_throttle),
             }
         } else {

@@ -6,6 +6,7 @@
 
 use masc::model::weather::WindSample;
 use masc::model::{self, GliderParams, GliderState, ModelInput};
+use masc::monitor::{EngineExpectation, SEA_LEVEL_DENSITY_KGM3};
 use masc::params::AircraftProfile;
 use masc::units::{wrap_pi, G_MPS2};
 
@@ -29,6 +30,9 @@ pub enum PitchDemand {
     HoldHeight { airspeed_sp_mps: f64 },
     /// A pilot gliding at best glide (FBWA and the like after a hand-back).
     Glide,
+    /// The elevator holds this airspeed, the throttle sets the climb or
+    /// the descent (TECS in a climb or a descent the autopilot flies).
+    Speed { airspeed_sp_mps: f64 },
 }
 
 /// The truth a face publishes (with its own noise) and a report judges.
@@ -68,6 +72,11 @@ pub trait Plant {
     /// The engine runs again (a restart, fuel back).
     fn restore_engine(&mut self);
     fn name(&self) -> &'static str;
+    /// The throttle of level cruise at the start, when the simulator found
+    /// it by trimming (the face then commands and publishes that figure).
+    fn cruise_throttle_frac(&self) -> Option<f64> {
+        None
+    }
     /// Weight on wheels, if the simulator knows (else the world compares
     /// the height with the ground).
     /// The plant makes its own turbulence (JSBSim's Milspec): the wind it
@@ -99,8 +108,9 @@ pub struct Builtin {
     thrust_fraction: f64,
     cruise_airspeed_mps: f64,
     cruise_throttle_frac: f64,
-    full_throttle_rpm: f64,
-    idle_rpm: f64,
+    /// A healthy engine's RPM: the profile's law, the one the monitor expects.
+    engine: EngineExpectation,
+    origin_alt_msl_m: f64,
     spin_down_tau_s: f64,
     rpm: f64,
     accel_x_mps2: f64,
@@ -137,7 +147,8 @@ impl Builtin {
         glider.roll_time_constant_s = (profile.dynamics.roll_time_constant_s - dead).max(0.05);
         let roll_delay_steps = (dead / STEP_S).round() as usize;
         let e = &profile.engine;
-        let rpm = e.idle_rpm + e.cruise_throttle_frac * (e.full_throttle_rpm - e.idle_rpm);
+        let engine = EngineExpectation::from_profile(profile);
+        let rpm = engine.rpm_at(e.cruise_throttle_frac);
         Self {
             pitch_tau_s: 0.3,
             pitch_rad: (e.cruise_accel_x_mps2 / G_MPS2).clamp(-0.5, 0.5).asin(),
@@ -147,8 +158,8 @@ impl Builtin {
             thrust_fraction: 1.0,
             cruise_airspeed_mps: e.cruise_airspeed_mps,
             cruise_throttle_frac: e.cruise_throttle_frac,
-            full_throttle_rpm: e.full_throttle_rpm,
-            idle_rpm: e.idle_rpm,
+            engine,
+            origin_alt_msl_m,
             spin_down_tau_s: e.spin_down_time_constant_s,
             rpm,
             accel_x_mps2: e.cruise_accel_x_mps2,
@@ -237,8 +248,10 @@ impl Plant for Builtin {
         if self.engine_running {
             // A healthy engine and the autopilot's TECS: level flight at the
             // cruise speed (or whatever airspeed it is asked for).
+            // (It does not climb or descend on the throttle: JSBSim does.)
             let v_sp = match d.pitch {
-                PitchDemand::HoldHeight { airspeed_sp_mps } => airspeed_sp_mps,
+                PitchDemand::HoldHeight { airspeed_sp_mps }
+                | PitchDemand::Speed { airspeed_sp_mps } => airspeed_sp_mps,
                 _ => self.cruise_airspeed_mps,
             };
             let input = ModelInput {
@@ -261,6 +274,7 @@ impl Plant for Builtin {
                 // bleeds towards the floor the autopilot defends.
                 PitchDemand::HoldHeight { airspeed_sp_mps } => airspeed_sp_mps,
                 PitchDemand::Glide => self.glider.best_glide_mps,
+                PitchDemand::Speed { airspeed_sp_mps } => airspeed_sp_mps,
             };
             let climb_thrust = thrust * self.glider.sink_eas_mps(self.s.airspeed_mps, 0.0);
             let input = ModelInput {
@@ -300,18 +314,25 @@ impl Plant for Builtin {
         } else {
             dv_dt + G_MPS2 * self.pitch_rad.sin()
         };
+        let density = SEA_LEVEL_DENSITY_KGM3
+            * masc::model::atmosphere::density_ratio(self.origin_alt_msl_m + self.s.height_m);
+        let healthy_rpm = self
+            .engine
+            .rpm_expected(d.throttle_frac, Some(self.s.airspeed_mps), Some(density))
+            .0;
         let rpm_target = if self.engine_running {
-            self.idle_rpm
-                + d.throttle_frac.clamp(0.0, 1.0) * (self.full_throttle_rpm - self.idle_rpm)
+            healthy_rpm
         } else {
-            self.thrust_fraction
-                * (self.idle_rpm
-                    + d.throttle_frac.clamp(0.0, 1.0) * (self.full_throttle_rpm - self.idle_rpm))
+            self.thrust_fraction * healthy_rpm
         };
         let tau = if rpm_target < self.rpm {
-            self.spin_down_tau_s
+            if self.engine_running {
+                self.engine.spool_time_constant_s
+            } else {
+                self.spin_down_tau_s
+            }
         } else {
-            0.3
+            self.engine.spool_time_constant_s
         };
         self.rpm += (rpm_target - self.rpm) * (1.0 - (-dt_s / tau).exp());
         if self.rpm < 1.0 {

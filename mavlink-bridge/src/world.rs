@@ -207,6 +207,10 @@ impl Bridge {
             rc5_high_at_s: opts.rc5_high_at_s,
         };
         let mut face = Face::new(opts.face, cfg, heading);
+        if let Some(th) = plant.cruise_throttle_frac() {
+            face.set_cruise_throttle(th);
+        }
+        face.set_manoeuvres(scenario.manoeuvres.clone());
         // Home on the ground below the origin.
         let home = frame.geodetic_from_local(&LocalPosition {
             north_m: 0.0,
@@ -231,7 +235,7 @@ impl Bridge {
             backend: plant.name().into(),
             outcome: Outcome::Timeout,
             site: None,
-            failure_t_s: scenario.failure.at_s,
+            failure_t_s: scenario.failure_at_s(),
             touchdown: None,
             min_airspeed_mps: f64::INFINITY,
             max_bank_deg: 0.0,
@@ -321,17 +325,18 @@ impl Bridge {
             return Vec::new();
         }
         let t = self.t_s;
-        if !self.failed && t >= self.scenario.failure.at_s {
+        let failure = self.scenario.failure;
+        if let Some(f) = failure.filter(|f| !self.failed && t >= f.at_s) {
             self.failed = true;
-            let left = match self.scenario.failure.kind {
+            let left = match f.kind {
                 FailureKind::Stop => 0.0,
-                FailureKind::Partial => self.scenario.failure.thrust_fraction,
+                FailureKind::Partial => f.thrust_fraction,
             };
             self.plant.fail_engine(left);
             self.face.engine_failed();
             tracing::info!(t_s = t, "engine failed");
         }
-        if let Some(at) = self.scenario.failure.recover_at_s {
+        if let Some(at) = failure.and_then(|f| f.recover_at_s) {
             if self.failed && !self.recovered && t >= at {
                 self.recovered = true;
                 self.plant.restore_engine();

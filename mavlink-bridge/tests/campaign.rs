@@ -15,6 +15,8 @@ fn a_seeded_campaign_flies_summarises_and_plots() {
         n: 8,
         seed: 7,
         backend: Backend::Builtin,
+        face: mavlink_bridge::FaceKind::ArduPlane,
+        detection_only: false,
         params: root.join("params/masc.toml"),
         out_dir: out.clone(),
         only: Vec::new(),
@@ -72,8 +74,8 @@ fn a_seeded_campaign_flies_summarises_and_plots() {
         assert_eq!(lines.next(), Some(mavlink_bridge::flightlog::CSV_HEADER));
         let failure_s = masc::params::Scenario::load(&c.scenario_file)
             .unwrap()
-            .failure
-            .at_s;
+            .failure_at_s()
+            .expect("every campaign case fails its engine");
         let roll = mavlink_bridge::flightlog::column("roll_deg").unwrap();
         let rows: Vec<Vec<f64>> = lines
             .map(|l| {

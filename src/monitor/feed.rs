@@ -57,6 +57,7 @@ impl MonitorFeed {
                 .landed_state
                 .is_some_and(|l| l.value == LandedState::OnGround),
             height_agl_m,
+            altitude_msl_m: pos.map(|p| p.geodetic.alt_m),
         })
     }
 }

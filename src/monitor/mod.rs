@@ -22,6 +22,8 @@ pub mod feed;
 
 use serde::Serialize;
 
+use crate::model::atmosphere::density_ratio;
+use crate::params::aircraft::{RpmMap, DEFAULT_SPOOL_TIME_CONSTANT_S};
 use crate::params::daemon::MonitorParams;
 use crate::params::AircraftProfile;
 use crate::units::G_MPS2;
@@ -89,6 +91,8 @@ pub struct MonitorInput {
     /// The autopilot says the aircraft is on the ground.
     pub on_ground: bool,
     pub height_agl_m: Option<f64>,
+    /// Altitude above mean sea level, m: the air's density (ISA).
+    pub altitude_msl_m: Option<f64>,
 }
 
 /// What the monitor saw when it changed state.
@@ -96,6 +100,8 @@ pub struct MonitorInput {
 pub struct Evidence {
     pub rpm: Option<f64>,
     pub expected_rpm: Option<f64>,
+    /// The expectation's tolerance, a share of it (the map's accuracy).
+    pub rpm_tolerance_frac: Option<f64>,
     pub throttle_frac: Option<f64>,
     /// Filtered body-x specific force.
     pub accel_x_mps2: Option<f64>,
@@ -132,14 +138,23 @@ pub enum SensorNotice {
 
 /// The engine and airframe model the monitor compares against.
 ///
+/// RPM: the profile's measured map (throttle × calibrated airspeed ×
+/// density, [`RpmMap`]) or, without one, a straight line from idle to full
+/// throttle. Either comes with a tolerance: the expectation's own error,
+/// which the thresholds sit below, so that an engine turning what it
+/// always turns is never "degraded" (../shared/DESIGN.md).
+///
 /// Body-x specific force f ≈ T/m − D(V)/m. The drag follows the parabolic
 /// polar, D(V)/m = (g/E)·½((V/V*)² + (V*/V)²), with E the glide ratio and V*
 /// the best-glide speed; the thrust is linear in throttle, scaled so that the
 /// cruise reading (throttle, airspeed, f) of the profile comes out.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct EngineExpectation {
     pub idle_rpm: f64,
     pub full_throttle_rpm: f64,
+    pub rpm_map: Option<RpmMap>,
+    /// How fast a healthy engine follows the throttle, s.
+    pub spool_time_constant_s: f64,
     /// g/E: drag per mass at best glide, the engine-out deceleration.
     pub drag_min_mps2: f64,
     pub best_glide_mps: f64,
@@ -148,6 +163,11 @@ pub struct EngineExpectation {
     pub cruise_airspeed_mps: f64,
 }
 
+/// The tolerance of the straight-line RPM law (no measured map), a share.
+pub const LINEAR_RPM_TOLERANCE_FRAC: f64 = 0.05;
+/// ISA sea-level density, kg/m³.
+pub const SEA_LEVEL_DENSITY_KGM3: f64 = 1.225;
+
 impl EngineExpectation {
     pub fn from_profile(p: &AircraftProfile) -> Self {
         let drag_min_mps2 = G_MPS2 / p.engine_out.glide_ratio;
@@ -155,6 +175,11 @@ impl EngineExpectation {
         let mut e = Self {
             idle_rpm: p.engine.idle_rpm,
             full_throttle_rpm: p.engine.full_throttle_rpm,
+            rpm_map: p.engine.rpm_map.clone(),
+            spool_time_constant_s: p
+                .engine
+                .spool_time_constant_s
+                .unwrap_or(DEFAULT_SPOOL_TIME_CONSTANT_S),
             drag_min_mps2,
             best_glide_mps,
             thrust_full_mps2: 0.0,
@@ -166,9 +191,33 @@ impl EngineExpectation {
         e
     }
 
-    /// RPM a healthy engine gives at `throttle_frac` (linear between idle and full).
+    /// RPM a healthy engine turns, steady, at `throttle_frac`, calibrated
+    /// airspeed `airspeed_mps` and density `density_kgm3` (either absent:
+    /// the cruise airspeed, the map's reference density), with the
+    /// expectation's tolerance as a share of it.
+    pub fn rpm_expected(
+        &self,
+        throttle_frac: f64,
+        airspeed_mps: Option<f64>,
+        density_kgm3: Option<f64>,
+    ) -> (f64, f64) {
+        let th = throttle_frac.clamp(0.0, 1.0);
+        match &self.rpm_map {
+            Some(m) => m.at(
+                th,
+                airspeed_mps.unwrap_or(self.cruise_airspeed_mps),
+                density_kgm3.unwrap_or(m.density_ref_kgm3),
+            ),
+            None => (
+                self.idle_rpm + (self.full_throttle_rpm - self.idle_rpm) * th,
+                LINEAR_RPM_TOLERANCE_FRAC,
+            ),
+        }
+    }
+
+    /// [`Self::rpm_expected`] at the cruise airspeed and reference density.
     pub fn rpm_at(&self, throttle_frac: f64) -> f64 {
-        self.idle_rpm + (self.full_throttle_rpm - self.idle_rpm) * throttle_frac.clamp(0.0, 1.0)
+        self.rpm_expected(throttle_frac, None, None).0
     }
 
     /// Drag per mass at equivalent airspeed `v_mps`.
@@ -192,6 +241,11 @@ pub struct Monitor {
     last_rpm: Option<(f64, f64)>, // (t_s, rpm)
     rpm_source: bool,
     accel_filt: Option<f64>,
+    /// The throttle a healthy engine would have caught up with by now
+    /// (the lever through the spool time constant).
+    throttle_spooled: Option<f64>,
+    /// The current evidence spell has seen low acceleration at least once.
+    accel_low_seen: bool,
     /// (t_s, throttle) history over the last window.
     throttle_hist: std::collections::VecDeque<(f64, f64)>,
     throttle_cut_at: Option<f64>,
@@ -214,6 +268,8 @@ impl Monitor {
             last_rpm: None,
             rpm_source: false,
             accel_filt: None,
+            throttle_spooled: None,
+            accel_low_seen: false,
             throttle_hist: std::collections::VecDeque::new(),
             throttle_cut_at: None,
             evidence_since: None,
@@ -312,8 +368,27 @@ impl Monitor {
             .throttle_cut_at
             .is_some_and(|tc| t - tc < THROTTLE_HOLDOFF_S);
         let above_idle = throttle.is_some_and(|th| th > self.cfg.throttle_idle_frac);
+        // What the engine should deliver now: after the lever goes up it
+        // takes the spool time constant to get there (JSBSim's c172p: 63 %
+        // of a 0.5 → 1.0 step in 1.3 s); after it comes down, at once (the
+        // lower expectation is the one that cannot false-alarm).
+        if let Some(th) = throttle {
+            let a = 1.0 - (-dt / self.engine.spool_time_constant_s).exp();
+            let spooled = self.throttle_spooled.map_or(th, |s| s + (th - s) * a);
+            self.throttle_spooled = Some(spooled);
+        }
+        let throttle_eff = throttle.map(|th| self.throttle_spooled.map_or(th, |s| s.min(th)));
 
-        let expected_rpm = throttle.map(|th| self.engine.rpm_at(th));
+        let airspeed = inp.airspeed_mps.filter(|v| v.is_finite() && *v > 1.0);
+        let density = inp
+            .altitude_msl_m
+            .filter(|h| h.is_finite())
+            .map(|h| SEA_LEVEL_DENSITY_KGM3 * density_ratio(h));
+        let expectation = throttle_eff.map(|th| self.engine.rpm_expected(th, airspeed, density));
+        let expected_rpm = expectation.map(|(x, _)| x);
+        // The lowest a healthy engine turns here, by the map's own accuracy:
+        // the thresholds are shares of it.
+        let healthy_floor_rpm = expectation.map(|(x, tol)| x * (1.0 - tol));
         let e = &self.engine;
         // An engine spooling up after the throttle was opened has low RPM too,
         // but rising: that is not evidence.
@@ -325,17 +400,14 @@ impl Monitor {
         let rpm_rising = matches!((rpm, expected_rpm), (Some(r), Some(x)) if r > rpm_min_recent + RPM_RISE_FRAC * x);
         let rpm_low = above_idle
             && !rpm_rising
-            && matches!((rpm, expected_rpm), (Some(r), Some(x)) if r < self.cfg.rpm_ratio_failed * x);
+            && matches!((rpm, healthy_floor_rpm), (Some(r), Some(x)) if r < self.cfg.rpm_ratio_failed * x);
         let rpm_degraded = above_idle
             && !rpm_rising
-            && matches!((rpm, expected_rpm), (Some(r), Some(x)) if r < RPM_DEGRADED_RATIO * x);
+            && matches!((rpm, healthy_floor_rpm), (Some(r), Some(x)) if r < RPM_DEGRADED_RATIO * x);
         // Thrust the throttle should be giving, and how much of it the
         // specific force shows (f − f_engine_out at this airspeed).
-        let v = inp
-            .airspeed_mps
-            .filter(|v| v.is_finite() && *v > 1.0)
-            .unwrap_or(e.cruise_airspeed_mps);
-        let thrust_expected = throttle.map_or(0.0, |th| e.thrust_mps2(th));
+        let v = airspeed.unwrap_or(e.cruise_airspeed_mps);
+        let thrust_expected = throttle_eff.map_or(0.0, |th| e.thrust_mps2(th));
         let thrust_seen = self.accel_filt.map(|a| a + e.drag_mps2(v));
         let accel_usable = above_idle
             && !cut_recently
@@ -348,6 +420,7 @@ impl Monitor {
         let evidence = Evidence {
             rpm,
             expected_rpm,
+            rpm_tolerance_frac: expectation.map(|(_, tol)| tol),
             throttle_frac: throttle,
             accel_x_mps2: self.accel_filt,
             expected_accel_x_mps2: thrust_expected - e.drag_mps2(v),
@@ -356,22 +429,38 @@ impl Monitor {
             accel_low,
             accel_only,
         };
-        let (failing, confidence, persistence) = if self.rpm_source {
-            if rpm_low && accel_low {
-                (true, 1.0, self.cfg.failed_persistence_s)
-            } else if rpm_low && !accel_normal {
-                // Nothing to confirm it (no IMU, or thrust too small to see)
-                // but nothing against it either: RPM alone.
-                (true, 0.8, self.cfg.failed_persistence_s)
-            } else if rpm_degraded && accel_low {
-                // A propeller still spinning down, or a partial failure.
-                (true, 0.9, self.cfg.failed_persistence_s)
-            } else {
-                (false, 0.0, 0.0)
+        // A spell of evidence: RPM below what this engine turns here, and an
+        // acceleration that does not contradict it. It becomes a failure
+        // once it has lasted the persistence and the RPM is either far gone
+        // (low) or merely degraded but the acceleration has agreed at least
+        // once in the spell: turbulence moves the specific force about
+        // (a gust is seconds long, the filter 0.25 s), so agreement is asked
+        // of the spell, not of every sample, while the RPM — which the map
+        // predicts to a few per cent — must hold all along.
+        let (spell, confidence, persistence) = if self.rpm_source {
+            let spell = (rpm_low || rpm_degraded) && !accel_normal;
+            if spell && accel_low {
+                self.accel_low_seen = true;
             }
+            let confidence = match (rpm_low, self.accel_low_seen) {
+                (true, true) => 1.0,
+                // A propeller still spinning down, or a partial failure.
+                (false, true) => 0.9,
+                // Nothing to confirm it (no IMU, or thrust too small to
+                // see) but nothing against it either: RPM alone.
+                (true, false) => 0.8,
+                (false, false) => 0.0,
+            };
+            (spell, confidence, self.cfg.failed_persistence_s)
         } else {
             (accel_low, 0.6, self.cfg.accel_only_persistence_s)
         };
+        if !spell {
+            self.accel_low_seen = false;
+        }
+        // Degraded RPM with no acceleration behind it yet: the spell runs,
+        // but it cannot end in a failure until the two agree.
+        let conclusive = spell && confidence > 0.0;
 
         // Never while disarmed, on the ground, or in the last metres.
         let inhibited = !inp.armed
@@ -383,10 +472,10 @@ impl Monitor {
         let from = self.health;
         match self.health {
             Health::Nominal | Health::Suspect | Health::Recovered => {
-                if failing && !inhibited {
+                if spell && !inhibited {
                     let since = *self.evidence_since.get_or_insert(t);
                     let held = t - since;
-                    if held >= persistence {
+                    if held >= persistence && conclusive {
                         self.health = Health::Failed;
                         self.recovery_since = None;
                     } else if held >= self.cfg.suspect_persistence_s
@@ -406,7 +495,7 @@ impl Monitor {
                 // again with the throttle up, for long enough.
                 let healthy = if self.rpm_source {
                     above_idle
-                        && matches!((rpm, expected_rpm), (Some(r), Some(x)) if r >= RPM_DEGRADED_RATIO * x)
+                        && matches!((rpm, healthy_floor_rpm), (Some(r), Some(x)) if r >= RPM_DEGRADED_RATIO * x)
                 } else {
                     above_idle && accel_normal
                 };

@@ -46,7 +46,7 @@ impl Default for Story<'_> {
 /// Runs the story; returns (time of Failed, transitions).
 fn fly(story: &Story) -> (Option<f64>, Vec<Transition>) {
     let (cfg, e) = setup();
-    let mut m = Monitor::new(cfg, e);
+    let mut m = Monitor::new(cfg, e.clone());
     let mut out = Vec::new();
     let mut rpm_lag = e.rpm_at((story.throttle)(0.0)) * (story.thrust_frac)(0.0).sqrt();
     let dt = 0.05;
@@ -57,7 +57,7 @@ fn fly(story: &Story) -> (Option<f64>, Vec<Transition>) {
         let v = (story.airspeed)(t);
         // Thrust ∝ RPM²: the RPM of a thrust fraction k is √k of the healthy
         // RPM; the propeller spins down with a 1.5 s time constant.
-        let rpm_true_target = e.rpm_at(th) * k.sqrt();
+        let rpm_true_target = e.rpm_expected(th, Some(v), None).0 * k.sqrt();
         rpm_lag += (rpm_true_target - rpm_lag) * (1.0 - (-dt / 1.5f64).exp());
         let f = e.thrust_mps2(th) * k - e.drag_mps2(v) + (story.accel_extra)(t);
         let inp = MonitorInput {
@@ -69,6 +69,7 @@ fn fly(story: &Story) -> (Option<f64>, Vec<Transition>) {
             armed: true,
             on_ground: (story.on_ground)(t),
             height_agl_m: Some((story.height_agl)(t)),
+            altitude_msl_m: None,
         };
         if let Some(tr) = m.update(&inp) {
             out.push(tr);
@@ -164,7 +165,7 @@ fn single_rpm_dropouts_to_zero_are_not_a_failure() {
 #[test]
 fn an_rpm_sensor_that_dies_is_a_sensor_fault_not_a_failure() {
     let (cfg, e) = setup();
-    let mut m = Monitor::new(cfg, e);
+    let mut m = Monitor::new(cfg, e.clone());
     let mut t = 0.0;
     while t < 30.0 {
         let inp = MonitorInput {
@@ -176,6 +177,7 @@ fn an_rpm_sensor_that_dies_is_a_sensor_fault_not_a_failure() {
             armed: true,
             on_ground: false,
             height_agl_m: Some(1000.0),
+            altitude_msl_m: None,
         };
         assert_eq!(m.update(&inp), None, "no transition at {t}");
         t += 0.05;

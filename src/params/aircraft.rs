@@ -39,6 +39,157 @@ pub struct EngineModel {
     pub cruise_accel_x_mps2: f64,
     /// Time constant of the RPM decay after a failure (the bridge's plant).
     pub spin_down_time_constant_s: f64,
+    /// How fast a healthy engine's RPM follows a throttle change, s (the
+    /// propeller's and the engine's inertia); absent = 1 s.
+    pub spool_time_constant_s: Option<f64>,
+    /// What a healthy engine turns, measured on the aircraft; absent = a
+    /// straight line from `idle_rpm` to `full_throttle_rpm` with a 5 %
+    /// tolerance (an electric motor's law).
+    pub rpm_map: Option<RpmMap>,
+}
+
+/// Default [`EngineModel::spool_time_constant_s`], s.
+pub const DEFAULT_SPOOL_TIME_CONSTANT_S: f64 = 1.0;
+
+/// The steady RPM of a healthy engine and propeller against throttle,
+/// calibrated airspeed and air density, as measured on the aircraft: a
+/// fixed-pitch propeller windmills faster the faster it flies, and a
+/// piston engine's power changes with the density. A table in throttle ×
+/// airspeed at `density_ref_kgm3`, linear in between, held at its edges,
+/// plus a density slope per throttle row; `tolerance_frac` says how far
+/// the measured points strayed from it, per row.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RpmMap {
+    /// Throttle breakpoints, ascending, 0–1.
+    pub throttle_frac: Vec<f64>,
+    /// Calibrated airspeed breakpoints, ascending, m/s.
+    pub airspeed_mps: Vec<f64>,
+    /// RPM, one row per throttle breakpoint, one column per airspeed.
+    pub rpm: Vec<Vec<f64>>,
+    /// Density the table was measured at, kg/m³.
+    pub density_ref_kgm3: f64,
+    /// RPM per kg/m³ of density above the reference, one per throttle row.
+    pub rpm_per_kgm3: Vec<f64>,
+    /// Largest relative miss of the table against its measurements, one
+    /// per throttle row, 0–0.5.
+    pub tolerance_frac: Vec<f64>,
+}
+
+impl RpmMap {
+    fn validate(&self, c: &mut Checker) {
+        let k = "engine.rpm_map";
+        ascending_within(
+            c,
+            &format!("{k}.throttle_frac"),
+            &self.throttle_frac,
+            0.0,
+            1.0,
+        );
+        ascending_within(
+            c,
+            &format!("{k}.airspeed_mps"),
+            &self.airspeed_mps,
+            1.0,
+            300.0,
+        );
+        let rows = self.throttle_frac.len();
+        for (key, n) in [
+            ("rpm", self.rpm.len()),
+            ("rpm_per_kgm3", self.rpm_per_kgm3.len()),
+            ("tolerance_frac", self.tolerance_frac.len()),
+        ] {
+            if n != rows {
+                c.invalid(
+                    &format!("{k}.{key}"),
+                    format!("{n} rows"),
+                    format!("needs one per throttle breakpoint ({rows})"),
+                );
+            }
+        }
+        for (i, row) in self.rpm.iter().enumerate() {
+            if row.len() != self.airspeed_mps.len() {
+                c.invalid(
+                    &format!("{k}.rpm[{i}]"),
+                    format!("{} values", row.len()),
+                    format!("needs one per airspeed ({})", self.airspeed_mps.len()),
+                );
+            }
+            for &r in row {
+                c.range(&format!("{k}.rpm[{i}]"), r, "rpm", 0.0, 60_000.0);
+            }
+        }
+        c.range(
+            &format!("{k}.density_ref_kgm3"),
+            self.density_ref_kgm3,
+            "kg/m3",
+            0.3,
+            1.5,
+        );
+        for &d in &self.rpm_per_kgm3 {
+            c.range(
+                &format!("{k}.rpm_per_kgm3"),
+                d,
+                "rpm/(kg/m3)",
+                -20_000.0,
+                20_000.0,
+            );
+        }
+        for &t in &self.tolerance_frac {
+            c.range(&format!("{k}.tolerance_frac"), t, "", 0.0, 0.5);
+        }
+    }
+
+    /// RPM and tolerance at `throttle_frac`, calibrated airspeed `v_mps`
+    /// and density `rho_kgm3` (a valid map: validated at load).
+    pub fn at(&self, throttle_frac: f64, v_mps: f64, rho_kgm3: f64) -> (f64, f64) {
+        let row = |i: usize| {
+            interp(&self.airspeed_mps, &self.rpm[i], v_mps)
+                + self.rpm_per_kgm3[i] * (rho_kgm3 - self.density_ref_kgm3)
+        };
+        let (i, w) = bracket(&self.throttle_frac, throttle_frac);
+        let j = (i + 1).min(self.throttle_frac.len() - 1);
+        let rpm = row(i) * (1.0 - w) + row(j) * w;
+        let tol = self.tolerance_frac[i] * (1.0 - w) + self.tolerance_frac[j] * w;
+        (rpm.max(0.0), tol)
+    }
+}
+
+/// Index `i` and weight `w` such that `x` lies at `(1 − w)·xs[i] + w·xs[i+1]`,
+/// held at the ends.
+fn bracket(xs: &[f64], x: f64) -> (usize, f64) {
+    if xs.len() < 2 || x <= xs[0] {
+        return (0, 0.0);
+    }
+    let last = xs.len() - 1;
+    if x >= xs[last] {
+        return (last, 0.0);
+    }
+    let i = xs
+        .partition_point(|&b| b <= x)
+        .saturating_sub(1)
+        .min(last - 1);
+    let w = (x - xs[i]) / (xs[i + 1] - xs[i]);
+    (i, w)
+}
+
+fn interp(xs: &[f64], ys: &[f64], x: f64) -> f64 {
+    let (i, w) = bracket(xs, x);
+    let j = (i + 1).min(ys.len() - 1);
+    ys[i] * (1.0 - w) + ys[j] * w
+}
+
+/// Breakpoints strictly ascending within [min, max].
+fn ascending_within(c: &mut Checker, key: &str, xs: &[f64], min: f64, max: f64) {
+    if xs.is_empty() {
+        c.invalid(key, "[]", "needs at least one value");
+    }
+    for &x in xs {
+        c.range(key, x, "", min, max);
+    }
+    if xs.windows(2).any(|w| w[1] <= w[0]) {
+        c.invalid(key, format!("{xs:?}"), "must be strictly ascending");
+    }
 }
 
 /// The engine-out glide: best-glide speed and either a constant glide ratio
@@ -171,6 +322,12 @@ impl AircraftProfile {
             0.02,
             30.0,
         );
+        if let Some(t) = en.spool_time_constant_s {
+            c.range("engine.spool_time_constant_s", t, "s", 0.01, 10.0);
+        }
+        if let Some(m) = &en.rpm_map {
+            m.validate(&mut c);
+        }
 
         let g = &self.engine_out;
         c.range(

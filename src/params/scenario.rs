@@ -24,9 +24,15 @@ pub struct Scenario {
     pub origin: Origin,
     pub terrain: Terrain,
     pub initial: InitialState,
-    pub failure: FailureSpec,
+    /// Absent: the engine runs all flight (a false-alarm test).
+    #[serde(default)]
+    pub failure: Option<FailureSpec>,
     #[serde(default)]
     pub weather: Weather,
+    /// What the aircraft's own autopilot flies before any failure (turns,
+    /// climbs, descents, throttle changes), in time order.
+    #[serde(rename = "manoeuvre", default)]
+    pub manoeuvres: Vec<Manoeuvre>,
     #[serde(rename = "site", default)]
     pub sites: Vec<SiteSpec>,
     /// Optional: a pilot takes over at a given time (tests hand-back).
@@ -82,6 +88,54 @@ pub struct InitialState {
     pub height_m: f64,
     pub heading_deg: f64,
     pub airspeed_mps: f64,
+}
+
+/// One manoeuvre of the aircraft's own autopilot (AUTO or LOITER, engine
+/// healthy), flown by the bridge as ArduPlane's or PX4's loops would.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Manoeuvre {
+    /// Start, simulated s.
+    pub at_s: f64,
+    pub duration_s: f64,
+    pub kind: ManoeuvreKind,
+    /// `turn`: the bank held, degrees, positive right (the autopilot's
+    /// roll limit still applies).
+    #[serde(default)]
+    pub bank_deg: f64,
+    /// `climb` (default 1), `descent` (default 0) and `throttle`
+    /// (required): the throttle, 0–1.
+    pub throttle_frac: Option<f64>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ManoeuvreKind {
+    /// A level turn at `bank_deg`.
+    Turn,
+    /// Throttle up, the airspeed held by the elevator: the aircraft climbs.
+    Climb,
+    /// Throttle back, the airspeed held by the elevator: it descends.
+    Descent,
+    /// A throttle change in level flight (a chop to idle, partial power):
+    /// the height held, the airspeed wherever the power leaves it.
+    Throttle,
+}
+
+impl Manoeuvre {
+    /// The throttle it flies, if it sets one.
+    pub fn throttle(&self) -> Option<f64> {
+        match self.kind {
+            ManoeuvreKind::Turn => None,
+            ManoeuvreKind::Climb => Some(self.throttle_frac.unwrap_or(1.0)),
+            ManoeuvreKind::Descent => Some(self.throttle_frac.unwrap_or(0.0)),
+            ManoeuvreKind::Throttle => self.throttle_frac,
+        }
+    }
+
+    pub fn active_at(&self, t_s: f64) -> bool {
+        (self.at_s..self.at_s + self.duration_s).contains(&t_s)
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -257,6 +311,11 @@ impl Scenario {
         self.origin.frame()
     }
 
+    /// When the engine fails, simulated s; `None`: it never does.
+    pub fn failure_at_s(&self) -> Option<f64> {
+        self.failure.map(|f| f.at_s)
+    }
+
     /// Initial heading, radians.
     pub fn initial_heading_rad(&self) -> f64 {
         deg_to_rad(self.initial.heading_deg)
@@ -305,20 +364,55 @@ impl Scenario {
         }
         c.range("initial.heading_deg", i.heading_deg, "deg", -360.0, 360.0);
         c.range("initial.airspeed_mps", i.airspeed_mps, "m/s", 1.0, 300.0);
-        let f = &self.failure;
-        c.range("failure.at_s", f.at_s, "s", 0.0, self.duration_s.max(0.0));
-        match f.kind {
-            FailureKind::Stop => {
-                if f.thrust_fraction != 0.0 {
-                    c.invalid(
-                        "failure.thrust_fraction",
-                        f.thrust_fraction,
-                        "only meaningful with kind = \"partial\" (a stop leaves no thrust)",
-                    );
+        if let Some(f) = &self.failure {
+            c.range("failure.at_s", f.at_s, "s", 0.0, self.duration_s.max(0.0));
+            match f.kind {
+                FailureKind::Stop => {
+                    if f.thrust_fraction != 0.0 {
+                        c.invalid(
+                            "failure.thrust_fraction",
+                            f.thrust_fraction,
+                            "only meaningful with kind = \"partial\" (a stop leaves no thrust)",
+                        );
+                    }
+                }
+                FailureKind::Partial => {
+                    c.range("failure.thrust_fraction", f.thrust_fraction, "", 0.0, 0.99)
                 }
             }
-            FailureKind::Partial => {
-                c.range("failure.thrust_fraction", f.thrust_fraction, "", 0.0, 0.99)
+        }
+        for (i, m) in self.manoeuvres.iter().enumerate() {
+            let k = |f: &str| format!("manoeuvre[{i}].{f}");
+            c.range(&k("at_s"), m.at_s, "s", 0.0, self.duration_s.max(0.0));
+            c.range(&k("duration_s"), m.duration_s, "s", 0.1, 3600.0);
+            c.range(&k("bank_deg"), m.bank_deg, "deg", -75.0, 75.0);
+            if m.kind != ManoeuvreKind::Turn && m.bank_deg != 0.0 {
+                c.invalid(
+                    &k("bank_deg"),
+                    m.bank_deg,
+                    "only meaningful with kind = \"turn\"",
+                );
+            }
+            match (m.kind, m.throttle_frac) {
+                (ManoeuvreKind::Throttle, None) => {
+                    c.invalid(
+                        &k("throttle_frac"),
+                        "absent",
+                        "kind = \"throttle\" needs one",
+                    );
+                }
+                (ManoeuvreKind::Turn, Some(th)) => {
+                    c.invalid(&k("throttle_frac"), th, "a turn holds the cruise throttle");
+                }
+                (_, Some(th)) => c.range(&k("throttle_frac"), th, "", 0.0, 1.0),
+                _ => {}
+            }
+            if i > 0 && m.at_s < self.manoeuvres[i - 1].at_s + self.manoeuvres[i - 1].duration_s {
+                c.invalid(
+                    &k("at_s"),
+                    m.at_s,
+                    "must start after the one before has ended",
+                );
             }
         }
         let w = &self.weather;

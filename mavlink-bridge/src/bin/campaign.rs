@@ -6,11 +6,19 @@ use std::process::ExitCode;
 
 use clap::{Parser, ValueEnum};
 use mavlink_bridge::campaign::{self, Backend, CampaignArgs};
+use mavlink_bridge::false_alarms::{self, NoFailureArgs};
+use mavlink_bridge::FaceKind;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum Sim {
     Builtin,
     Jsbsim,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Face {
+    Arduplane,
+    Px4,
 }
 
 #[derive(Debug, Parser)]
@@ -48,20 +56,71 @@ struct Args {
     /// 10 Hz) to <out>/logs/campaign-NNN.csv.
     #[arg(long)]
     flight_logs: bool,
+    /// Fly the engine running all flight instead (cruise, turns, climbs,
+    /// descents, throttle chops, partial power) and count every alarm:
+    /// the false-alarm campaign.
+    #[arg(long)]
+    no_failure: bool,
+    /// The autopilot face: ArduPlane publishes RPM, PX4 does not.
+    #[arg(long, value_enum, default_value = "arduplane")]
+    face: Face,
+    /// --no-failure: each flight's simulated length, s.
+    #[arg(long, default_value_t = 600.0)]
+    duration_s: f64,
+    /// Engine-out campaign: stop each case 20 s after the failure and
+    /// report the detection latency only.
+    #[arg(long)]
+    detection_only: bool,
 }
 
 fn main() -> ExitCode {
     let a = Args::parse();
+    let backend = match a.sim {
+        Sim::Builtin => Backend::Builtin,
+        Sim::Jsbsim => Backend::Jsbsim {
+            python: mavlink_bridge::python(a.python.as_deref()),
+            turbulence: a.jsbsim_turbulence,
+        },
+    };
+    let face = match a.face {
+        Face::Arduplane => FaceKind::ArduPlane,
+        Face::Px4 => FaceKind::Px4,
+    };
+    if a.no_failure {
+        let args = NoFailureArgs {
+            n: a.n,
+            seed: a.seed,
+            backend,
+            face,
+            params: a.params,
+            out_dir: a.out.clone(),
+            duration_s: a.duration_s,
+            only: a.cases,
+            flight_logs: a.flight_logs,
+        };
+        return match false_alarms::run(&args) {
+            Ok(r) => {
+                let failures: usize = r.iter().map(|f| f.failures.len()).sum();
+                let suspects: usize = r.iter().map(|f| f.suspects.len()).sum();
+                let minutes: f64 = r.iter().map(|f| f.flown_s).sum::<f64>() / 60.0;
+                println!(
+                    "{minutes:.0} flight-minutes: {failures} engine_failure, {suspects} engine_suspect; summary: {}",
+                    a.out.join("summary.md").display()
+                );
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::FAILURE
+            }
+        };
+    }
     let args = CampaignArgs {
         n: a.n,
         seed: a.seed,
-        backend: match a.sim {
-            Sim::Builtin => Backend::Builtin,
-            Sim::Jsbsim => Backend::Jsbsim {
-                python: mavlink_bridge::python(a.python.as_deref()),
-                turbulence: a.jsbsim_turbulence,
-            },
-        },
+        backend,
+        face,
+        detection_only: a.detection_only,
         params: a.params,
         out_dir: a.out.clone(),
         only: a.cases,
