@@ -137,6 +137,20 @@ const LOGS_DIR: &str = "logs";
 /// The flight logs' period, s.
 const LOG_PERIOD_S: f64 = 0.1;
 
+/// Parameter overrides the daemon needs behind `face`: PX4 puts the
+/// throttle on another output than ArduPlane's SERVO3, so behind PX4 the
+/// daemon reads VFR_HUD.throttle, as params/px4-sitl.toml does (reading
+/// servo 3 there sees a steady 1500 µs: "50 %" whatever the lever).
+pub fn face_overrides(face: crate::face::FaceKind) -> Vec<(String, String)> {
+    match face {
+        crate::face::FaceKind::ArduPlane => Vec::new(),
+        crate::face::FaceKind::Px4 => vec![(
+            "telemetry.throttle_servo_channel".to_string(),
+            "0".to_string(),
+        )],
+    }
+}
+
 /// A detection-only case is flown this long past the failure, s.
 pub const DETECTION_ONLY_AFTER_S: f64 = 20.0;
 
@@ -151,7 +165,8 @@ impl inprocess::LinkFault for StopAt {
 /// Flies one case.
 fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
     let seed = args.seed.wrapping_mul(1_000_003).wrapping_add(index as u64);
-    let p = DaemonParams::load(&args.params, &[]).map_err(|e| e.to_string())?;
+    let p =
+        DaemonParams::load(&args.params, &face_overrides(args.face)).map_err(|e| e.to_string())?;
     let profile = AircraftProfile::load(&p.aircraft_path()).map_err(|e| e.to_string())?;
     let aircraft = p.planner.aircraft.clone();
     let file = args

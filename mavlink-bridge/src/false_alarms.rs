@@ -153,7 +153,8 @@ fn fly_one(args: &NoFailureArgs, index: usize) -> Result<FlightResult, String> {
         .wrapping_mul(1_000_003)
         .wrapping_add(index as u64)
         .wrapping_add(0x5eed_0000);
-    let p = DaemonParams::load(&args.params, &[]).map_err(|e| e.to_string())?;
+    let p = DaemonParams::load(&args.params, &crate::campaign::face_overrides(args.face))
+        .map_err(|e| e.to_string())?;
     let profile = AircraftProfile::load(&p.aircraft_path()).map_err(|e| e.to_string())?;
     let file = args
         .out_dir

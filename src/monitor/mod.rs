@@ -230,6 +230,31 @@ impl EngineExpectation {
     pub fn thrust_mps2(&self, throttle_frac: f64) -> f64 {
         self.thrust_full_mps2 * throttle_frac.clamp(0.0, 1.0)
     }
+
+    /// What the engine adds to the body-x specific force at this throttle,
+    /// and the specific force with the engine out, m/s²: from the measured
+    /// map when it has the accelerometer's readings (healthy minus the
+    /// throttle-0 row), else the thrust line and the parabolic drag.
+    pub fn accel_split(
+        &self,
+        throttle_frac: f64,
+        airspeed_mps: f64,
+        density_kgm3: Option<f64>,
+    ) -> (f64, f64) {
+        if let Some(m) = &self.rpm_map {
+            let rho = density_kgm3.unwrap_or(m.density_ref_kgm3);
+            if let (Some(on), Some(out)) = (
+                m.accel_x_at(throttle_frac.clamp(0.0, 1.0), airspeed_mps, rho),
+                m.accel_x_at(0.0, airspeed_mps, rho),
+            ) {
+                return ((on - out).max(0.0), out);
+            }
+        }
+        (
+            self.thrust_mps2(throttle_frac),
+            -self.drag_mps2(airspeed_mps),
+        )
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -407,8 +432,11 @@ impl Monitor {
         // Thrust the throttle should be giving, and how much of it the
         // specific force shows (f − f_engine_out at this airspeed).
         let v = airspeed.unwrap_or(e.cruise_airspeed_mps);
-        let thrust_expected = throttle_eff.map_or(0.0, |th| e.thrust_mps2(th));
-        let thrust_seen = self.accel_filt.map(|a| a + e.drag_mps2(v));
+        let (thrust_expected, engine_out_accel) = match throttle_eff {
+            Some(th) => e.accel_split(th, v, density),
+            None => (0.0, e.accel_split(0.0, v, density).1),
+        };
+        let thrust_seen = self.accel_filt.map(|a| a - engine_out_accel);
         let accel_usable = above_idle
             && !cut_recently
             && thrust_expected >= ACCEL_MIN_THRUST_FRAC * e.drag_min_mps2;
@@ -423,7 +451,7 @@ impl Monitor {
             rpm_tolerance_frac: expectation.map(|(_, tol)| tol),
             throttle_frac: throttle,
             accel_x_mps2: self.accel_filt,
-            expected_accel_x_mps2: thrust_expected - e.drag_mps2(v),
+            expected_accel_x_mps2: thrust_expected + engine_out_accel,
             rpm_low,
             rpm_degraded,
             accel_low,

@@ -74,6 +74,16 @@ pub struct RpmMap {
     /// Largest relative miss of the table against its measurements, one
     /// per throttle row, 0–0.5.
     pub tolerance_frac: Vec<f64>,
+    /// Optional: the body-x specific force of the same steady, wings-level
+    /// flights, m/s² (the same grid) — what the accelerometer reads with a
+    /// healthy engine, lift's forward tilt at high angle of attack
+    /// included; the throttle-0 row is the engine-out reading. Absent: the
+    /// thrust line and parabolic drag of [`EngineModel`]'s cruise figures.
+    #[serde(default)]
+    pub accel_x_mps2: Vec<Vec<f64>>,
+    /// Specific force per kg/m³ above the reference density, per row.
+    #[serde(default)]
+    pub accel_x_per_kgm3: Vec<f64>,
 }
 
 impl RpmMap {
@@ -138,6 +148,63 @@ impl RpmMap {
         for &t in &self.tolerance_frac {
             c.range(&format!("{k}.tolerance_frac"), t, "", 0.0, 0.5);
         }
+        if !self.accel_x_mps2.is_empty() || !self.accel_x_per_kgm3.is_empty() {
+            if self.throttle_frac.first() != Some(&0.0) {
+                c.invalid(
+                    &format!("{k}.throttle_frac"),
+                    format!("{:?}", self.throttle_frac),
+                    "must start at 0 when accel_x_mps2 is given (its first row is the engine-out reading)",
+                );
+            }
+            for (key, n) in [
+                ("accel_x_mps2", self.accel_x_mps2.len()),
+                ("accel_x_per_kgm3", self.accel_x_per_kgm3.len()),
+            ] {
+                if n != rows {
+                    c.invalid(
+                        &format!("{k}.{key}"),
+                        format!("{n} rows"),
+                        format!("needs one per throttle breakpoint ({rows})"),
+                    );
+                }
+            }
+            for (i, row) in self.accel_x_mps2.iter().enumerate() {
+                if row.len() != self.airspeed_mps.len() {
+                    c.invalid(
+                        &format!("{k}.accel_x_mps2[{i}]"),
+                        format!("{} values", row.len()),
+                        format!("needs one per airspeed ({})", self.airspeed_mps.len()),
+                    );
+                }
+                for &a in row {
+                    c.range(&format!("{k}.accel_x_mps2[{i}]"), a, "m/s2", -10.0, 10.0);
+                }
+            }
+            for &d in &self.accel_x_per_kgm3 {
+                c.range(
+                    &format!("{k}.accel_x_per_kgm3"),
+                    d,
+                    "(m/s2)/(kg/m3)",
+                    -50.0,
+                    50.0,
+                );
+            }
+        }
+    }
+
+    /// Body-x specific force of steady flight at `throttle_frac`, `v_mps`,
+    /// `rho_kgm3`, if the map has it (a valid map: validated at load).
+    pub fn accel_x_at(&self, throttle_frac: f64, v_mps: f64, rho_kgm3: f64) -> Option<f64> {
+        if self.accel_x_mps2.is_empty() {
+            return None;
+        }
+        let row = |i: usize| {
+            interp(&self.airspeed_mps, &self.accel_x_mps2[i], v_mps)
+                + self.accel_x_per_kgm3[i] * (rho_kgm3 - self.density_ref_kgm3)
+        };
+        let (i, w) = bracket(&self.throttle_frac, throttle_frac);
+        let j = (i + 1).min(self.throttle_frac.len() - 1);
+        Some(row(i) * (1.0 - w) + row(j) * w)
     }
 
     /// RPM and tolerance at `throttle_frac`, calibrated airspeed `v_mps`
