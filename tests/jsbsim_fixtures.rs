@@ -79,3 +79,75 @@ fn jsbsim_cruise_and_throttle_chop_are_not_failures() {
         }
     }
 }
+
+/// The steady points `mavlink-bridge/jsbsim/rpm_map.py` measured, that
+/// the profile's `[engine.rpm_map]` was fitted to: (throttle, altitude m,
+/// calibrated airspeed, RPM, body-x specific force).
+fn map_points() -> Vec<[f64; 5]> {
+    let text =
+        std::fs::read_to_string(common::root().join("tests/data/jsbsim/rpm-map.csv")).unwrap();
+    text.lines()
+        .skip(1)
+        .map(|l| {
+            let v: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+            // throttle,h_sl_m,vc_mps,vt_mps,rho_kgm3,rpm,ax_mps2
+            [v[0], v[1], v[2], v[5], v[6]]
+        })
+        .collect()
+}
+
+#[test]
+fn the_rpm_map_predicts_every_measured_point_within_its_tolerance() {
+    let p = common::params();
+    let profile = AircraftProfile::load(&p.aircraft_path()).unwrap();
+    let e = EngineExpectation::from_profile(&profile);
+    let points = map_points();
+    assert!(points.len() >= 200, "{}", points.len());
+    let mut worst: f64 = 0.0;
+    for [th, alt, v, rpm, _] in points {
+        let rho =
+            masc::monitor::SEA_LEVEL_DENSITY_KGM3 * masc::model::atmosphere::density_ratio(alt);
+        let (x, tol) = e.rpm_expected(th, Some(v), Some(rho));
+        let miss = (rpm - x) / x;
+        worst = worst.max(miss.abs());
+        assert!(
+            miss.abs() <= tol + 0.005,
+            "throttle {th}, {alt} m, {v} m/s: {rpm} against {x:.0} ± {:.0} %",
+            100.0 * tol
+        );
+    }
+    println!("worst miss {:.1} %", 100.0 * worst);
+}
+
+#[test]
+fn a_healthy_engine_at_every_measured_point_raises_nothing() {
+    // Given JSBSim's c172p held steady at each of the 240 measured points
+    // (idle to full throttle, 30–58 m/s, 300–3900 m), engine healthy,
+    let p = common::params();
+    let profile = AircraftProfile::load(&p.aircraft_path()).unwrap();
+    for with_rpm in [true, false] {
+        let mut alarms = Vec::new();
+        for [th, alt, v, rpm, ax] in map_points() {
+            // when the monitor watches it for 20 s (20 Hz),
+            let mut m = Monitor::new(p.monitor.clone(), EngineExpectation::from_profile(&profile));
+            for k in 0..400 {
+                let inp = MonitorInput {
+                    t_s: f64::from(k) * 0.05,
+                    rpm: with_rpm.then_some(rpm),
+                    throttle_frac: Some(th),
+                    accel_x_mps2: Some(ax),
+                    airspeed_mps: Some(v),
+                    armed: true,
+                    on_ground: false,
+                    height_agl_m: Some(alt),
+                    altitude_msl_m: Some(alt),
+                };
+                if let Some(tr) = m.update(&inp) {
+                    alarms.push((th, alt, v, tr.to));
+                }
+            }
+        }
+        // then nothing is suspected, let alone declared.
+        assert!(alarms.is_empty(), "rpm {with_rpm}: {alarms:?}");
+    }
+}

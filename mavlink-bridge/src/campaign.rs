@@ -448,14 +448,10 @@ fn detection_summary(args: &CampaignArgs, r: &[CaseResult]) -> String {
         key(b).total_cmp(&key(a))
     });
     let mut s = format!(
-        "# Detection latency: {} engine-out cases, seed {}, {} face
-
-         Declared in {} of {} ({} not within {DETECTION_ONLY_AFTER_S} s: {missed:?}).
-         Latency from the engine stop to `engine_failure`: median {:.2} s, p95 {:.2} s, worst {:.2} s.
-
-         | case | latency | turbulence | file |
-|---|---|---|---|
-",
+        "# Detection latency: {} engine-out cases, seed {}, {} face\n\n\
+         Declared in {} of {} ({} not within {DETECTION_ONLY_AFTER_S} s: {missed:?}).\n\
+         Latency from the engine stop to `engine_failure`: median {:.2} s, p95 {:.2} s, worst {:.2} s.\n\n\
+         | case | latency | turbulence | file |\n|---|---|---|---|\n",
         r.len(),
         args.seed,
         match args.face {

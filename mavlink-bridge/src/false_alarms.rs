@@ -155,29 +155,14 @@ fn fly_one(args: &NoFailureArgs, index: usize) -> Result<FlightResult, String> {
         .wrapping_add(0x5eed_0000);
     let p = DaemonParams::load(&args.params, &crate::campaign::face_overrides(args.face))
         .map_err(|e| e.to_string())?;
-    let profile = AircraftProfile::load(&p.aircraft_path()).map_err(|e| e.to_string())?;
     let file = args
         .out_dir
         .join(SCENARIOS_DIR)
         .join(format!("no-failure-{index:03}.toml"));
     let text = random_flight(index, seed, &p.planner.aircraft, args.duration_s);
     std::fs::write(&file, text).map_err(|e| e.to_string())?;
-    let scenario = Scenario::load(&file).map_err(|e| e.to_string())?;
-    let sites = SiteSet::load(&file).map_err(|e| e.to_string())?;
-    let session = Session::with_aircraft(p, profile.clone(), Some(sites));
-    let mut opts = BridgeOptions {
-        face: args.face,
-        log_period_s: args.flight_logs.then_some(0.1),
-        ..BridgeOptions::default()
-    };
-    let bridge = match &args.backend {
-        Backend::Builtin => Bridge::new(scenario.clone(), profile, &opts),
-        Backend::Jsbsim { python, turbulence } => {
-            opts.jsbsim_turbulence = *turbulence;
-            Bridge::jsbsim(scenario.clone(), profile, &opts, python).map_err(|e| e.to_string())?
-        }
-    };
-    let run = inprocess::fly(bridge, session);
+    let (r, run) = fly_file(p, &file, &args.backend, args.face, args.flight_logs)?;
+    let r = FlightResult { index, seed, ..r };
     if args.flight_logs {
         let log_file = args
             .out_dir
@@ -197,6 +182,38 @@ fn fly_one(args: &NoFailureArgs, index: usize) -> Result<FlightResult, String> {
         .join(EVENTS_DIR)
         .join(format!("no-failure-{index:03}.jsonl"));
     std::fs::write(&events_file, events).map_err(|e| e.to_string())?;
+    Ok(r)
+}
+
+/// Flies one engine-running scenario file closed loop with the daemon
+/// (parameters `p`) beside it; what it raised, and the run itself.
+///
+/// # Errors
+/// The scenario or its sites cannot be read, or JSBSim cannot start.
+pub fn fly_file(
+    p: DaemonParams,
+    file: &std::path::Path,
+    backend: &Backend,
+    face: FaceKind,
+    flight_log: bool,
+) -> Result<(FlightResult, inprocess::LoopRun), String> {
+    let profile = AircraftProfile::load(&p.aircraft_path()).map_err(|e| e.to_string())?;
+    let scenario = Scenario::load(file).map_err(|e| e.to_string())?;
+    let sites = SiteSet::load(file).map_err(|e| e.to_string())?;
+    let session = Session::with_aircraft(p, profile.clone(), Some(sites));
+    let mut opts = BridgeOptions {
+        face,
+        log_period_s: flight_log.then_some(0.1),
+        ..BridgeOptions::default()
+    };
+    let bridge = match backend {
+        Backend::Builtin => Bridge::new(scenario.clone(), profile, &opts),
+        Backend::Jsbsim { python, turbulence } => {
+            opts.jsbsim_turbulence = *turbulence;
+            Bridge::jsbsim(scenario.clone(), profile, &opts, python).map_err(|e| e.to_string())?
+        }
+    };
+    let run = inprocess::fly(bridge, session);
 
     let manoeuvre_at = |t_s: f64| {
         kind_name(
@@ -235,10 +252,10 @@ fn fly_one(args: &NoFailureArgs, index: usize) -> Result<FlightResult, String> {
         in_manoeuvres += s;
     }
     add("cruise", flown_s - in_manoeuvres);
-    Ok(FlightResult {
-        index,
-        seed,
-        scenario_file: file,
+    let r = FlightResult {
+        index: 0,
+        seed: scenario.weather.seed,
+        scenario_file: file.to_path_buf(),
         turbulence_pct: scenario.weather.turbulence_pct,
         wind_kts: scenario.weather.wind_speed_kts,
         gust_kts: scenario.weather.gust_increase_kts,
@@ -252,7 +269,8 @@ fn fly_one(args: &NoFailureArgs, index: usize) -> Result<FlightResult, String> {
             .filter(|e| e.event == "takeover_requested")
             .count(),
         attitude_targets: run.face.attitude_targets,
-    })
+    };
+    Ok((r, run))
 }
 
 /// Flies the no-failure campaign; writes `summary.md` and `results.json`

@@ -122,7 +122,8 @@ pub struct Transition {
     pub to: Health,
     /// 0–1: 1.0 when low RPM and low acceleration agree, 0.9 when degraded
     /// RPM (spinning down, or a partial failure) and low acceleration agree,
-    /// 0.8 low RPM with nothing to confirm it, 0.6 acceleration only.
+    /// 0.8 low RPM, 0.7 degraded RPM, with an acceleration that does not
+    /// contradict it, 0.6 acceleration only.
     pub confidence: f64,
     pub evidence: Evidence,
     pub model: ActiveModel,
@@ -458,13 +459,14 @@ impl Monitor {
             accel_only,
         };
         // A spell of evidence: RPM below what this engine turns here, and an
-        // acceleration that does not contradict it. It becomes a failure
-        // once it has lasted the persistence and the RPM is either far gone
-        // (low) or merely degraded but the acceleration has agreed at least
-        // once in the spell: turbulence moves the specific force about
-        // (a gust is seconds long, the filter 0.25 s), so agreement is asked
-        // of the spell, not of every sample, while the RPM — which the map
-        // predicts to a few per cent — must hold all along.
+        // acceleration that never contradicts it (a sensor reading 0 while
+        // the aircraft keeps its thrust is not a failure). It becomes a
+        // failure once it has lasted the persistence; low acceleration at
+        // any moment of the spell raises the confidence. Turbulence moves
+        // the specific force about (a gust is seconds long, the filter
+        // 0.25 s), so agreement is asked of the spell, not of every sample,
+        // while the RPM — which the map predicts to a few per cent — must
+        // hold all along.
         let (spell, confidence, persistence) = if self.rpm_source {
             let spell = (rpm_low || rpm_degraded) && !accel_normal;
             if spell && accel_low {
@@ -475,9 +477,15 @@ impl Monitor {
                 // A propeller still spinning down, or a partial failure.
                 (false, true) => 0.9,
                 // Nothing to confirm it (no IMU, or thrust too small to
-                // see) but nothing against it either: RPM alone.
+                // see) but nothing against it either: RPM alone, far gone
+                // or 15 % below the lowest a healthy engine turns here (the
+                // map is good to 3 % at cruise power: 0 suspicions in 1096
+                // flight-minutes of the no-failure campaign). Waiting for
+                // the acceleration to agree cost seconds after a failure:
+                // a decelerating aircraft pitching up to hold height reads
+                // more specific force than a steady glide at that speed.
                 (true, false) => 0.8,
-                (false, false) => 0.0,
+                (false, false) => 0.7,
             };
             (spell, confidence, self.cfg.failed_persistence_s)
         } else {
@@ -486,9 +494,6 @@ impl Monitor {
         if !spell {
             self.accel_low_seen = false;
         }
-        // Degraded RPM with no acceleration behind it yet: the spell runs,
-        // but it cannot end in a failure until the two agree.
-        let conclusive = spell && confidence > 0.0;
 
         // Never while disarmed, on the ground, or in the last metres.
         let inhibited = !inp.armed
@@ -503,7 +508,7 @@ impl Monitor {
                 if spell && !inhibited {
                     let since = *self.evidence_since.get_or_insert(t);
                     let held = t - since;
-                    if held >= persistence && conclusive {
+                    if held >= persistence {
                         self.health = Health::Failed;
                         self.recovery_since = None;
                     } else if held >= self.cfg.suspect_persistence_s
