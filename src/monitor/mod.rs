@@ -42,8 +42,11 @@ pub const ACCEL_LOW_FRAC: f64 = 0.65;
 pub const ACCEL_NORMAL_FRAC: f64 = 0.2;
 /// Acceleration is only evidence when the expected thrust is at least this
 /// share of the engine-out deceleration g/(L/D): at low throttle a failure
-/// barely changes the specific force.
-pub const ACCEL_MIN_THRUST_FRAC: f64 = 0.5;
+/// barely changes the specific force. 0.75 (0.78 m/s² on the c172p) makes
+/// the "low" drop (65 % of it) three times the accelerometer map's worst
+/// miss at throttle ≥ 0.4 (0.16 m/s²); at 0.5 a measured steady point at
+/// 40 % throttle and 58 m/s read as a failure without RPM.
+pub const ACCEL_MIN_THRUST_FRAC: f64 = 0.75;
 /// A throttle reduction of more than this within [`THROTTLE_WINDOW_S`]
 /// makes deceleration expected for [`THROTTLE_HOLDOFF_S`].
 pub const THROTTLE_CUT_FRAC: f64 = 0.15;
