@@ -105,8 +105,7 @@ fn the_rpm_map_predicts_every_measured_point_within_its_tolerance() {
     assert!(points.len() >= 200, "{}", points.len());
     let mut worst: f64 = 0.0;
     for [th, alt, v, rpm, _] in points {
-        let rho =
-            masc::monitor::SEA_LEVEL_DENSITY_KGM3 * masc::model::atmosphere::density_ratio(alt);
+        let rho = masc::model::atmosphere::density_kgm3(alt);
         let (x, tol) = e.rpm_expected(th, Some(v), Some(rho));
         let miss = (rpm - x) / x;
         worst = worst.max(miss.abs());

@@ -35,6 +35,54 @@ pub enum Backend {
     },
 }
 
+impl Backend {
+    /// A run of `scenario` on this backend.
+    ///
+    /// # Errors
+    /// JSBSim's helper cannot start.
+    pub fn bridge(
+        &self,
+        scenario: Scenario,
+        profile: AircraftProfile,
+        mut opts: BridgeOptions,
+    ) -> Result<Bridge, String> {
+        match self {
+            Backend::Builtin => Ok(Bridge::new(scenario, profile, &opts)),
+            Backend::Jsbsim { python, turbulence } => {
+                opts.jsbsim_turbulence = *turbulence;
+                Bridge::jsbsim(scenario, profile, &opts, python).map_err(|e| e.to_string())
+            }
+        }
+    }
+}
+
+/// Writes a run's events, one JSON object a line, to
+/// `<out_dir>/events/<stem>.jsonl` and, with `flight_log`, its flight log
+/// to `<out_dir>/logs/<stem>.csv`.
+///
+/// # Errors
+/// A file cannot be written.
+pub fn write_run_files(
+    out_dir: &Path,
+    stem: &str,
+    run: &inprocess::LoopRun,
+    flight_log: bool,
+) -> Result<(), String> {
+    if flight_log {
+        let log_file = out_dir.join(LOGS_DIR).join(format!("{stem}.csv"));
+        std::fs::write(&log_file, crate::flightlog::to_csv(&run.log))
+            .map_err(|e| format!("cannot write {}: {e}", log_file.display()))?;
+    }
+    let events: String = run
+        .events
+        .iter()
+        .filter_map(|e| serde_json::to_string(e).ok())
+        .map(|line| line + "\n")
+        .collect();
+    let events_file = out_dir.join(EVENTS_DIR).join(format!("{stem}.jsonl"));
+    std::fs::write(&events_file, events).map_err(|e| e.to_string())
+}
+
 #[derive(Debug, Clone)]
 pub struct CampaignArgs {
     pub n: usize,
@@ -131,11 +179,11 @@ pub fn random_scenario(index: usize, seed: u64, aircraft: &str) -> String {
 }
 
 /// Under the output directory: each case's scenario file and its events.
-const SCENARIOS_DIR: &str = "scenarios";
-const EVENTS_DIR: &str = "events";
-const LOGS_DIR: &str = "logs";
+pub const SCENARIOS_DIR: &str = "scenarios";
+pub const EVENTS_DIR: &str = "events";
+pub const LOGS_DIR: &str = "logs";
 /// The flight logs' period, s.
-const LOG_PERIOD_S: f64 = 0.1;
+pub const LOG_PERIOD_S: f64 = 0.1;
 
 /// Parameter overrides the daemon needs behind `face`: PX4 puts the
 /// throttle on another output than ArduPlane's SERVO3, so behind PX4 the
@@ -178,43 +226,24 @@ fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
     let sites = SiteSet::load(&file).map_err(|e| e.to_string())?;
     let stall = profile.engine_out.stall_speed_mps;
     let session = Session::with_aircraft(p, profile.clone(), Some(sites));
-    let mut opts = BridgeOptions {
+    let opts = BridgeOptions {
         face: args.face,
         log_period_s: args.flight_logs.then_some(LOG_PERIOD_S),
         ..BridgeOptions::default()
     };
-    let bridge = match &args.backend {
-        Backend::Builtin => Bridge::new(scenario.clone(), profile, &opts),
-        Backend::Jsbsim { python, turbulence } => {
-            opts.jsbsim_turbulence = *turbulence;
-            Bridge::jsbsim(scenario.clone(), profile, &opts, python).map_err(|e| e.to_string())?
-        }
-    };
+    let bridge = args.backend.bridge(scenario.clone(), profile, opts)?;
     let run = if args.detection_only {
         let end = scenario.failure_at_s().unwrap_or(0.0) + DETECTION_ONLY_AFTER_S;
         inprocess::fly_with(bridge, session, &mut StopAt(end))
     } else {
         inprocess::fly(bridge, session)
     };
-    if args.flight_logs {
-        let log_file = args
-            .out_dir
-            .join(LOGS_DIR)
-            .join(format!("campaign-{index:03}.csv"));
-        std::fs::write(&log_file, crate::flightlog::to_csv(&run.log))
-            .map_err(|e| format!("cannot write {}: {e}", log_file.display()))?;
-    }
-    let events: String = run
-        .events
-        .iter()
-        .filter_map(|e| serde_json::to_string(e).ok())
-        .map(|line| line + "\n")
-        .collect();
-    let events_file = args
-        .out_dir
-        .join(EVENTS_DIR)
-        .join(format!("campaign-{index:03}.jsonl"));
-    std::fs::write(&events_file, events).map_err(|e| e.to_string())?;
+    write_run_files(
+        &args.out_dir,
+        &format!("campaign-{index:03}"),
+        &run,
+        args.flight_logs,
+    )?;
     let sel = run.events.iter().find(|e| e.event == "site_selected");
     let chosen_feasible = sel.is_some_and(|e| e.detail["feasible"] == true);
     let any_feasible = sel.is_some_and(|e| {

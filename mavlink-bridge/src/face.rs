@@ -564,7 +564,9 @@ impl Face {
             (1.5 * wrap_pi(target - course)).clamp(-0.44, 0.44)
         };
         let guided = self.guided();
-        let (bank, pitch) = match self.kind {
+        // The mode's own bank and pitch, and the scenario's manoeuvre when
+        // the autopilot flies its own plan (AUTO, LOITER).
+        let (bank, pitch, manoeuvre) = match self.kind {
             FaceKind::ArduPlane if guided => {
                 let fresh = |f: Option<(f64, f64)>| {
                     f.filter(|(_, at)| t_s - at < ARDUPLANE_GUIDED_TIMEOUT_S)
@@ -604,7 +606,7 @@ impl Face {
                     },
                     None => hold,
                 };
-                (bank, pitch)
+                (bank, pitch, None)
             }
             FaceKind::Px4 if guided => {
                 if self
@@ -614,58 +616,46 @@ impl Face {
                     // Offboard lost: PX4 falls back to position control.
                     let m = px4::custom_mode(px4::MAIN_POSCTL, 0);
                     self.change_mode(m, t_s, truth);
-                    (0.0, PitchDemand::Glide)
+                    (0.0, PitchDemand::Glide, None)
                 } else if let Some((r, p, thrust)) = self.px4_setpoint {
                     self.throttle_frac = thrust;
-                    (r, PitchDemand::Attitude { pitch_sp_rad: p })
+                    (r, PitchDemand::Attitude { pitch_sp_rad: p }, None)
                 } else {
-                    (0.0, hold)
+                    (0.0, hold, None)
                 }
             }
             _ => {
                 let name = self.mode_name();
-                let (bank, pitch) = match name.as_str() {
-                    "AUTO" | "AUTO.MISSION" | "CRUISE" | "FBWB" => {
-                        (heading_hold(self.cruise_heading_rad, 0.5), hold)
-                    }
-                    "LOITER" | "RTL" | "AUTO.LOITER" | "AUTO.RTL" | "CIRCLE" => {
-                        (loiter(self.loiter_center_ne_m), hold)
-                    }
+                match name.as_str() {
+                    "AUTO" | "AUTO.MISSION" | "CRUISE" | "FBWB" => (
+                        heading_hold(self.cruise_heading_rad, 0.5),
+                        hold,
+                        self.manoeuvre_at(t_s),
+                    ),
+                    "LOITER" | "RTL" | "AUTO.LOITER" | "AUTO.RTL" | "CIRCLE" => (
+                        loiter(self.loiter_center_ne_m),
+                        hold,
+                        self.manoeuvre_at(t_s),
+                    ),
                     // A pilot flying: wings level at best glide.
-                    _ => return self.finish_demand(t_s, truth, 0.0, PitchDemand::Glide, None),
-                };
-                // The scenario's manoeuvres, flown by the autopilot's own loops.
-                match self.manoeuvre_at(t_s) {
-                    Some(m) => {
-                        let speed = PitchDemand::Speed {
-                            airspeed_sp_mps: self.cfg.cruise_airspeed_mps,
-                        };
-                        let (bank, pitch) = match m.kind {
-                            ManoeuvreKind::Turn => (m.bank_deg.to_radians(), pitch),
-                            ManoeuvreKind::Climb | ManoeuvreKind::Descent => (bank, speed),
-                            ManoeuvreKind::Throttle => (bank, pitch),
-                        };
-                        return self.finish_demand(t_s, truth, bank, pitch, m.throttle());
-                    }
-                    None => (bank, pitch),
+                    _ => (0.0, PitchDemand::Glide, None),
                 }
             }
         };
-        self.finish_demand(t_s, truth, bank, pitch, None)
-    }
-
-    /// The bank limit, the statistics and the throttle, common to every mode:
-    /// `throttle_sp` is a manoeuvre's throttle (else cruise, or full once
-    /// the engine has failed, or PX4's thrust setpoint in OFFBOARD).
-    fn finish_demand(
-        &mut self,
-        t_s: f64,
-        truth: &Truth,
-        mut bank: f64,
-        pitch: PitchDemand,
-        throttle_sp: Option<f64>,
-    ) -> Demand {
-        let guided = self.guided();
+        // A manoeuvre's throttle replaces the cruise throttle below.
+        let (mut bank, pitch, throttle_sp) = match manoeuvre {
+            None => (bank, pitch, None),
+            Some(m) => {
+                let speed = PitchDemand::Speed {
+                    airspeed_sp_mps: self.cfg.cruise_airspeed_mps,
+                };
+                match m.kind {
+                    ManoeuvreKind::Turn => (m.bank_deg.to_radians(), pitch, None),
+                    ManoeuvreKind::Climb | ManoeuvreKind::Descent => (bank, speed, m.throttle()),
+                    ManoeuvreKind::Throttle => (bank, pitch, m.throttle()),
+                }
+            }
+        };
         let limit = self.bank_limit_rad(truth.airspeed_mps);
         bank = bank.clamp(-limit, limit);
         if guided && self.kind == FaceKind::ArduPlane && self.forced_yaw {

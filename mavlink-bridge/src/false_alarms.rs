@@ -17,10 +17,12 @@ use masc::params::scenario::ManoeuvreKind;
 use masc::params::{AircraftProfile, DaemonParams, Scenario, SiteSet};
 use rayon::prelude::*;
 
-use crate::campaign::Backend;
+use crate::campaign::{
+    write_run_files, Backend, EVENTS_DIR, LOGS_DIR, LOG_PERIOD_S, SCENARIOS_DIR,
+};
 use crate::face::FaceKind;
 use crate::inprocess;
-use crate::world::{Bridge, BridgeOptions, BOOT_OFFSET_S};
+use crate::world::{BridgeOptions, BOOT_OFFSET_S};
 
 #[derive(Debug, Clone)]
 pub struct NoFailureArgs {
@@ -143,10 +145,6 @@ pub fn random_flight(index: usize, seed: u64, aircraft: &str, duration_s: f64) -
     text
 }
 
-const SCENARIOS_DIR: &str = "scenarios";
-const EVENTS_DIR: &str = "events";
-const LOGS_DIR: &str = "logs";
-
 fn fly_one(args: &NoFailureArgs, index: usize) -> Result<FlightResult, String> {
     let seed = args
         .seed
@@ -162,26 +160,14 @@ fn fly_one(args: &NoFailureArgs, index: usize) -> Result<FlightResult, String> {
     let text = random_flight(index, seed, &p.planner.aircraft, args.duration_s);
     std::fs::write(&file, text).map_err(|e| e.to_string())?;
     let (r, run) = fly_file(p, &file, &args.backend, args.face, args.flight_logs)?;
-    let r = FlightResult { index, seed, ..r };
-    if args.flight_logs {
-        let log_file = args
-            .out_dir
-            .join(LOGS_DIR)
-            .join(format!("no-failure-{index:03}.csv"));
-        std::fs::write(&log_file, crate::flightlog::to_csv(&run.log))
-            .map_err(|e| format!("cannot write {}: {e}", log_file.display()))?;
-    }
-    let events: String = run
-        .events
-        .iter()
-        .filter_map(|e| serde_json::to_string(e).ok())
-        .map(|line| line + "\n")
-        .collect();
-    let events_file = args
-        .out_dir
-        .join(EVENTS_DIR)
-        .join(format!("no-failure-{index:03}.jsonl"));
-    std::fs::write(&events_file, events).map_err(|e| e.to_string())?;
+    // (Its seed is the scenario's weather seed, which `random_flight` made `seed`.)
+    let r = FlightResult { index, ..r };
+    write_run_files(
+        &args.out_dir,
+        &format!("no-failure-{index:03}"),
+        &run,
+        args.flight_logs,
+    )?;
     Ok(r)
 }
 
@@ -201,18 +187,12 @@ pub fn fly_file(
     let scenario = Scenario::load(file).map_err(|e| e.to_string())?;
     let sites = SiteSet::load(file).map_err(|e| e.to_string())?;
     let session = Session::with_aircraft(p, profile.clone(), Some(sites));
-    let mut opts = BridgeOptions {
+    let opts = BridgeOptions {
         face,
-        log_period_s: flight_log.then_some(0.1),
+        log_period_s: flight_log.then_some(LOG_PERIOD_S),
         ..BridgeOptions::default()
     };
-    let bridge = match backend {
-        Backend::Builtin => Bridge::new(scenario.clone(), profile, &opts),
-        Backend::Jsbsim { python, turbulence } => {
-            opts.jsbsim_turbulence = *turbulence;
-            Bridge::jsbsim(scenario.clone(), profile, &opts, python).map_err(|e| e.to_string())?
-        }
-    };
+    let bridge = backend.bridge(scenario.clone(), profile, opts)?;
     let run = inprocess::fly(bridge, session);
 
     let manoeuvre_at = |t_s: f64| {
@@ -279,7 +259,11 @@ pub fn fly_file(
 /// # Errors
 /// A case that cannot be set up, or an unwritable output directory.
 pub fn run(args: &NoFailureArgs) -> Result<Vec<FlightResult>, String> {
-    for dir in [SCENARIOS_DIR, EVENTS_DIR, LOGS_DIR] {
+    let logs = args.flight_logs.then_some(LOGS_DIR);
+    for dir in [Some(SCENARIOS_DIR), Some(EVENTS_DIR), logs]
+        .into_iter()
+        .flatten()
+    {
         std::fs::create_dir_all(args.out_dir.join(dir)).map_err(|e| e.to_string())?;
     }
     let done = AtomicUsize::new(0);

@@ -6,7 +6,7 @@
 
 use masc::model::weather::WindSample;
 use masc::model::{self, GliderParams, GliderState, ModelInput};
-use masc::monitor::{EngineExpectation, SEA_LEVEL_DENSITY_KGM3};
+use masc::monitor::EngineExpectation;
 use masc::params::AircraftProfile;
 use masc::units::{wrap_pi, G_MPS2};
 
@@ -314,8 +314,8 @@ impl Plant for Builtin {
         } else {
             dv_dt + G_MPS2 * self.pitch_rad.sin()
         };
-        let density = SEA_LEVEL_DENSITY_KGM3
-            * masc::model::atmosphere::density_ratio(self.origin_alt_msl_m + self.s.height_m);
+        let density =
+            masc::model::atmosphere::density_kgm3(self.origin_alt_msl_m + self.s.height_m);
         let healthy_rpm = self
             .engine
             .rpm_expected(d.throttle_frac, Some(self.s.airspeed_mps), Some(density))

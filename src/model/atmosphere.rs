@@ -8,6 +8,14 @@ pub fn density_ratio(alt_msl_m: f64) -> f64 {
     (1.0 - 2.255_77e-5 * h).powf(4.255_88)
 }
 
+/// ISA sea-level density, kg/m³.
+pub const SEA_LEVEL_DENSITY_KGM3: f64 = 1.225;
+
+/// Air density at `alt_msl_m` (ISA troposphere), kg/m³.
+pub fn density_kgm3(alt_msl_m: f64) -> f64 {
+    SEA_LEVEL_DENSITY_KGM3 * density_ratio(alt_msl_m)
+}
+
 /// True airspeed from equivalent airspeed at `alt_msl_m`.
 pub fn tas_from_eas(eas_mps: f64, alt_msl_m: f64) -> f64 {
     eas_mps / density_ratio(alt_msl_m).sqrt()

@@ -22,7 +22,7 @@ pub mod feed;
 
 use serde::Serialize;
 
-use crate::model::atmosphere::density_ratio;
+use crate::model::atmosphere::density_kgm3;
 use crate::params::aircraft::{RpmMap, DEFAULT_SPOOL_TIME_CONSTANT_S};
 use crate::params::daemon::MonitorParams;
 use crate::params::AircraftProfile;
@@ -169,8 +169,6 @@ pub struct EngineExpectation {
 
 /// The tolerance of the straight-line RPM law (no measured map), a share.
 pub const LINEAR_RPM_TOLERANCE_FRAC: f64 = 0.05;
-/// ISA sea-level density, kg/m³.
-pub const SEA_LEVEL_DENSITY_KGM3: f64 = 1.225;
 
 impl EngineExpectation {
     pub fn from_profile(p: &AircraftProfile) -> Self {
@@ -412,7 +410,7 @@ impl Monitor {
         let density = inp
             .altitude_msl_m
             .filter(|h| h.is_finite())
-            .map(|h| SEA_LEVEL_DENSITY_KGM3 * density_ratio(h));
+            .map(density_kgm3);
         let expectation = throttle_eff.map(|th| self.engine.rpm_expected(th, airspeed, density));
         let expected_rpm = expectation.map(|(x, _)| x);
         // The lowest a healthy engine turns here, by the map's own accuracy:
@@ -436,10 +434,9 @@ impl Monitor {
         // Thrust the throttle should be giving, and how much of it the
         // specific force shows (f − f_engine_out at this airspeed).
         let v = airspeed.unwrap_or(e.cruise_airspeed_mps);
-        let (thrust_expected, engine_out_accel) = match throttle_eff {
-            Some(th) => e.accel_split(th, v, density),
-            None => (0.0, e.accel_split(0.0, v, density).1),
-        };
+        // No throttle reading: no thrust expected (the split at 0 is none).
+        let (thrust_expected, engine_out_accel) =
+            e.accel_split(throttle_eff.unwrap_or(0.0), v, density);
         let thrust_seen = self.accel_filt.map(|a| a - engine_out_accel);
         let accel_usable = above_idle
             && !cut_recently

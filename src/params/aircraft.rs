@@ -103,32 +103,6 @@ impl RpmMap {
             1.0,
             300.0,
         );
-        let rows = self.throttle_frac.len();
-        for (key, n) in [
-            ("rpm", self.rpm.len()),
-            ("rpm_per_kgm3", self.rpm_per_kgm3.len()),
-            ("tolerance_frac", self.tolerance_frac.len()),
-        ] {
-            if n != rows {
-                c.invalid(
-                    &format!("{k}.{key}"),
-                    format!("{n} rows"),
-                    format!("needs one per throttle breakpoint ({rows})"),
-                );
-            }
-        }
-        for (i, row) in self.rpm.iter().enumerate() {
-            if row.len() != self.airspeed_mps.len() {
-                c.invalid(
-                    &format!("{k}.rpm[{i}]"),
-                    format!("{} values", row.len()),
-                    format!("needs one per airspeed ({})", self.airspeed_mps.len()),
-                );
-            }
-            for &r in row {
-                c.range(&format!("{k}.rpm[{i}]"), r, "rpm", 0.0, 60_000.0);
-            }
-        }
         c.range(
             &format!("{k}.density_ref_kgm3"),
             self.density_ref_kgm3,
@@ -136,18 +110,15 @@ impl RpmMap {
             0.3,
             1.5,
         );
-        for &d in &self.rpm_per_kgm3 {
-            c.range(
-                &format!("{k}.rpm_per_kgm3"),
-                d,
-                "rpm/(kg/m3)",
-                -20_000.0,
-                20_000.0,
-            );
-        }
-        for &t in &self.tolerance_frac {
-            c.range(&format!("{k}.tolerance_frac"), t, "", 0.0, 0.5);
-        }
+        self.check_table(c, "rpm", &self.rpm, "rpm", (0.0, 60_000.0));
+        self.check_rows(
+            c,
+            "rpm_per_kgm3",
+            &self.rpm_per_kgm3,
+            "rpm/(kg/m3)",
+            (-20_000.0, 20_000.0),
+        );
+        self.check_rows(c, "tolerance_frac", &self.tolerance_frac, "", (0.0, 0.5));
         if !self.accel_x_mps2.is_empty() || !self.accel_x_per_kgm3.is_empty() {
             if self.throttle_frac.first() != Some(&0.0) {
                 c.invalid(
@@ -156,68 +127,115 @@ impl RpmMap {
                     "must start at 0 when accel_x_mps2 is given (its first row is the engine-out reading)",
                 );
             }
-            for (key, n) in [
-                ("accel_x_mps2", self.accel_x_mps2.len()),
-                ("accel_x_per_kgm3", self.accel_x_per_kgm3.len()),
-            ] {
-                if n != rows {
-                    c.invalid(
-                        &format!("{k}.{key}"),
-                        format!("{n} rows"),
-                        format!("needs one per throttle breakpoint ({rows})"),
-                    );
-                }
-            }
-            for (i, row) in self.accel_x_mps2.iter().enumerate() {
-                if row.len() != self.airspeed_mps.len() {
-                    c.invalid(
-                        &format!("{k}.accel_x_mps2[{i}]"),
-                        format!("{} values", row.len()),
-                        format!("needs one per airspeed ({})", self.airspeed_mps.len()),
-                    );
-                }
-                for &a in row {
-                    c.range(&format!("{k}.accel_x_mps2[{i}]"), a, "m/s2", -10.0, 10.0);
-                }
-            }
-            for &d in &self.accel_x_per_kgm3 {
-                c.range(
-                    &format!("{k}.accel_x_per_kgm3"),
-                    d,
-                    "(m/s2)/(kg/m3)",
-                    -50.0,
-                    50.0,
+            self.check_table(c, "accel_x_mps2", &self.accel_x_mps2, "m/s2", (-10.0, 10.0));
+            self.check_rows(
+                c,
+                "accel_x_per_kgm3",
+                &self.accel_x_per_kgm3,
+                "(m/s2)/(kg/m3)",
+                (-50.0, 50.0),
+            );
+        }
+    }
+
+    /// A table of the grid: one row per throttle breakpoint, one value per
+    /// airspeed, each within `range`.
+    fn check_table(
+        &self,
+        c: &mut Checker,
+        key: &str,
+        table: &[Vec<f64>],
+        unit: &'static str,
+        (min, max): (f64, f64),
+    ) {
+        let key = format!("engine.rpm_map.{key}");
+        self.check_count(c, &key, table.len());
+        for (i, row) in table.iter().enumerate() {
+            if row.len() != self.airspeed_mps.len() {
+                c.invalid(
+                    &format!("{key}[{i}]"),
+                    format!("{} values", row.len()),
+                    format!("needs one per airspeed ({})", self.airspeed_mps.len()),
                 );
             }
+            for &v in row {
+                c.range(&format!("{key}[{i}]"), v, unit, min, max);
+            }
         }
+    }
+
+    /// One value per throttle breakpoint, each within `range`.
+    fn check_rows(
+        &self,
+        c: &mut Checker,
+        key: &str,
+        rows: &[f64],
+        unit: &'static str,
+        (min, max): (f64, f64),
+    ) {
+        let key = format!("engine.rpm_map.{key}");
+        self.check_count(c, &key, rows.len());
+        for &v in rows {
+            c.range(&key, v, unit, min, max);
+        }
+    }
+
+    fn check_count(&self, c: &mut Checker, key: &str, n: usize) {
+        let rows = self.throttle_frac.len();
+        if n != rows {
+            c.invalid(
+                key,
+                format!("{n} rows"),
+                format!("needs one per throttle breakpoint ({rows})"),
+            );
+        }
+    }
+
+    /// `table` (one of the map's) at `throttle_frac`, `v_mps`, `rho_kgm3`:
+    /// linear in airspeed along each row, plus the row's density slope,
+    /// then linear between the two rows about the throttle.
+    fn lookup(
+        &self,
+        table: &[Vec<f64>],
+        per_kgm3: &[f64],
+        throttle_frac: f64,
+        v_mps: f64,
+        rho_kgm3: f64,
+    ) -> f64 {
+        let row = |i: usize| {
+            interp(&self.airspeed_mps, &table[i], v_mps)
+                + per_kgm3[i] * (rho_kgm3 - self.density_ref_kgm3)
+        };
+        let (i, w) = bracket(&self.throttle_frac, throttle_frac);
+        let j = (i + 1).min(self.throttle_frac.len() - 1);
+        row(i) * (1.0 - w) + row(j) * w
     }
 
     /// Body-x specific force of steady flight at `throttle_frac`, `v_mps`,
     /// `rho_kgm3`, if the map has it (a valid map: validated at load).
     pub fn accel_x_at(&self, throttle_frac: f64, v_mps: f64, rho_kgm3: f64) -> Option<f64> {
-        if self.accel_x_mps2.is_empty() {
-            return None;
-        }
-        let row = |i: usize| {
-            interp(&self.airspeed_mps, &self.accel_x_mps2[i], v_mps)
-                + self.accel_x_per_kgm3[i] * (rho_kgm3 - self.density_ref_kgm3)
-        };
-        let (i, w) = bracket(&self.throttle_frac, throttle_frac);
-        let j = (i + 1).min(self.throttle_frac.len() - 1);
-        Some(row(i) * (1.0 - w) + row(j) * w)
+        (!self.accel_x_mps2.is_empty()).then(|| {
+            self.lookup(
+                &self.accel_x_mps2,
+                &self.accel_x_per_kgm3,
+                throttle_frac,
+                v_mps,
+                rho_kgm3,
+            )
+        })
     }
 
     /// RPM and tolerance at `throttle_frac`, calibrated airspeed `v_mps`
     /// and density `rho_kgm3` (a valid map: validated at load).
     pub fn at(&self, throttle_frac: f64, v_mps: f64, rho_kgm3: f64) -> (f64, f64) {
-        let row = |i: usize| {
-            interp(&self.airspeed_mps, &self.rpm[i], v_mps)
-                + self.rpm_per_kgm3[i] * (rho_kgm3 - self.density_ref_kgm3)
-        };
-        let (i, w) = bracket(&self.throttle_frac, throttle_frac);
-        let j = (i + 1).min(self.throttle_frac.len() - 1);
-        let rpm = row(i) * (1.0 - w) + row(j) * w;
-        let tol = self.tolerance_frac[i] * (1.0 - w) + self.tolerance_frac[j] * w;
+        let rpm = self.lookup(
+            &self.rpm,
+            &self.rpm_per_kgm3,
+            throttle_frac,
+            v_mps,
+            rho_kgm3,
+        );
+        let tol = interp(&self.throttle_frac, &self.tolerance_frac, throttle_frac);
         (rpm.max(0.0), tol)
     }
 }
