@@ -199,6 +199,58 @@ pub fn face_overrides(face: crate::face::FaceKind) -> Vec<(String, String)> {
     }
 }
 
+/// Makes `out_dir`'s folders for scenario files and events, and for
+/// flight logs when they are asked for.
+///
+/// # Errors
+/// A folder cannot be made.
+pub fn make_out_dirs(out_dir: &Path, flight_logs: bool) -> Result<(), String> {
+    let logs = flight_logs.then_some(LOGS_DIR);
+    for dir in [Some(SCENARIOS_DIR), Some(EVENTS_DIR), logs]
+        .into_iter()
+        .flatten()
+    {
+        std::fs::create_dir_all(out_dir.join(dir)).map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+/// Flies cases `only` (all `0..n` when empty) in parallel with `fly`,
+/// printing a progress line per case (`[done/all] <label> i: <say(result)>
+/// (elapsed)`); the first error ends the campaign.
+///
+/// # Errors
+/// Whatever `fly` returned for a case that failed.
+pub fn fly_cases<T: Send>(
+    n: usize,
+    only: &[usize],
+    label: &str,
+    fly: impl Fn(usize) -> Result<T, String> + Sync,
+    say: impl Fn(&Result<T, String>) -> String + Sync,
+) -> Result<Vec<T>, String> {
+    let cases: Vec<usize> = if only.is_empty() {
+        (0..n).collect()
+    } else {
+        only.to_vec()
+    };
+    let done = AtomicUsize::new(0);
+    let t0 = std::time::Instant::now();
+    cases
+        .par_iter()
+        .map(|&i| {
+            let r = fly(i);
+            let d = done.fetch_add(1, Ordering::Relaxed) + 1;
+            eprintln!(
+                "[{d}/{}] {label} {i}: {}, {:.0} s",
+                cases.len(),
+                say(&r),
+                t0.elapsed().as_secs_f64()
+            );
+            r
+        })
+        .collect()
+}
+
 /// A detection-only case is flown this long past the failure, s.
 pub const DETECTION_ONLY_AFTER_S: f64 = 20.0;
 
@@ -400,44 +452,26 @@ pub fn wilson(k: usize, n: usize) -> (f64, f64) {
 /// A case that cannot be set up (bad parameters, no JSBSim), or an
 /// unwritable output directory.
 pub fn run(args: &CampaignArgs) -> Result<Vec<CaseResult>, String> {
-    let logs = args.flight_logs.then_some(LOGS_DIR);
-    for dir in [Some(SCENARIOS_DIR), Some(EVENTS_DIR), logs]
-        .into_iter()
-        .flatten()
-    {
-        std::fs::create_dir_all(args.out_dir.join(dir)).map_err(|e| e.to_string())?;
-    }
-    let done = AtomicUsize::new(0);
+    make_out_dirs(&args.out_dir, args.flight_logs)?;
     let ok = AtomicUsize::new(0);
     let t0 = std::time::Instant::now();
-    let cases: Vec<usize> = if args.only.is_empty() {
-        (0..args.n).collect()
-    } else {
-        args.only.clone()
-    };
-    let mut results: Vec<CaseResult> = cases
-        .par_iter()
-        .copied()
-        .map(|i| {
-            let r = fly_case(args, i);
-            let d = done.fetch_add(1, Ordering::Relaxed) + 1;
+    let mut results = fly_cases(
+        args.n,
+        &args.only,
+        "case",
+        |i| fly_case(args, i),
+        |r| {
             if r.as_ref().is_ok_and(|c| c.success) {
                 ok.fetch_add(1, Ordering::Relaxed);
             }
-            eprintln!(
-                "[{d}/{}] case {i}: {}  ({} successes, {:.0} s)",
-                cases.len(),
-                match &r {
-                    Ok(c) if c.success => "ok".to_string(),
-                    Ok(c) => c.why_not.clone().unwrap_or_default(),
-                    Err(e) => format!("error: {e}"),
-                },
-                ok.load(Ordering::Relaxed),
-                t0.elapsed().as_secs_f64()
-            );
-            r
-        })
-        .collect::<Result<_, _>>()?;
+            let what = match r {
+                Ok(c) if c.success => "ok".to_string(),
+                Ok(c) => c.why_not.clone().unwrap_or_default(),
+                Err(e) => format!("error: {e}"),
+            };
+            format!("{what}  ({} successes)", ok.load(Ordering::Relaxed))
+        },
+    )?;
     results.sort_by_key(|c| c.index);
     let wall_s = t0.elapsed().as_secs_f64();
     std::fs::write(

@@ -9,16 +9,14 @@
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use masc::daemon::Session;
 use masc::model::weather::Rng;
 use masc::params::scenario::ManoeuvreKind;
 use masc::params::{AircraftProfile, DaemonParams, Scenario, SiteSet};
-use rayon::prelude::*;
 
 use crate::campaign::{
-    write_run_files, Backend, EVENTS_DIR, LOGS_DIR, LOG_PERIOD_S, SCENARIOS_DIR,
+    fly_cases, make_out_dirs, write_run_files, Backend, LOG_PERIOD_S, SCENARIOS_DIR,
 };
 use crate::face::FaceKind;
 use crate::inprocess;
@@ -259,43 +257,23 @@ pub fn fly_file(
 /// # Errors
 /// A case that cannot be set up, or an unwritable output directory.
 pub fn run(args: &NoFailureArgs) -> Result<Vec<FlightResult>, String> {
-    let logs = args.flight_logs.then_some(LOGS_DIR);
-    for dir in [Some(SCENARIOS_DIR), Some(EVENTS_DIR), logs]
-        .into_iter()
-        .flatten()
-    {
-        std::fs::create_dir_all(args.out_dir.join(dir)).map_err(|e| e.to_string())?;
-    }
-    let done = AtomicUsize::new(0);
+    make_out_dirs(&args.out_dir, args.flight_logs)?;
     let t0 = std::time::Instant::now();
-    let cases: Vec<usize> = if args.only.is_empty() {
-        (0..args.n).collect()
-    } else {
-        args.only.clone()
-    };
-    let mut results: Vec<FlightResult> = cases
-        .par_iter()
-        .copied()
-        .map(|i| {
-            let r = fly_one(args, i);
-            let d = done.fetch_add(1, Ordering::Relaxed) + 1;
-            eprintln!(
-                "[{d}/{}] flight {i}: {}  ({:.0} s)",
-                cases.len(),
-                match &r {
-                    Ok(f) => format!(
-                        "{} suspect, {} failure, {} takeover",
-                        f.suspects.len(),
-                        f.failures.len(),
-                        f.takeovers
-                    ),
-                    Err(e) => format!("error: {e}"),
-                },
-                t0.elapsed().as_secs_f64()
-            );
-            r
-        })
-        .collect::<Result<_, _>>()?;
+    let mut results = fly_cases(
+        args.n,
+        &args.only,
+        "flight",
+        |i| fly_one(args, i),
+        |r| match r {
+            Ok(f) => format!(
+                "{} suspect, {} failure, {} takeover",
+                f.suspects.len(),
+                f.failures.len(),
+                f.takeovers
+            ),
+            Err(e) => format!("error: {e}"),
+        },
+    )?;
     results.sort_by_key(|f| f.index);
     std::fs::write(
         args.out_dir.join("results.json"),
