@@ -689,13 +689,36 @@ impl Face {
         }
     }
 
-    /// Telemetry due at `t_s`, plus anything queued (ACKs, STATUSTEXT).
-    pub fn telemetry(&mut self, t_s: f64, truth: &Truth, pos: &Published) -> Vec<MavMessage> {
+    /// While the simulator's state is stale: the heartbeat when due and
+    /// anything queued, no state (the streams resume when it is fresh).
+    pub fn telemetry_without_state(&mut self, t_s: f64) -> Vec<MavMessage> {
         let mut out = std::mem::take(&mut self.out);
         if t_s >= self.next_heartbeat_t_s {
             self.next_heartbeat_t_s += 1.0;
             out.push(self.heartbeat());
         }
+        out
+    }
+
+    /// The simulator's state went stale or came back: said as an autopilot
+    /// says a sensor problem, so the daemon's log shows why state stopped.
+    pub fn simulator_fresh(&mut self, fresh: bool) {
+        if fresh {
+            self.say(
+                MavSeverity::MAV_SEVERITY_INFO,
+                "SIM simulator answers again",
+            );
+        } else {
+            self.say(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                "SIM simulator silent: no state sent",
+            );
+        }
+    }
+
+    /// Telemetry due at `t_s`, plus anything queued (ACKs, STATUSTEXT).
+    pub fn telemetry(&mut self, t_s: f64, truth: &Truth, pos: &Published) -> Vec<MavMessage> {
+        let mut out = self.telemetry_without_state(t_s);
         let due: Vec<u32> = self
             .streams
             .iter_mut()

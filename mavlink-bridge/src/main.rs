@@ -58,6 +58,10 @@ struct Args {
     /// X-Plane's UDP address (default 127.0.0.1:49000).
     #[arg(long)]
     xplane: Option<String>,
+    /// How long to wait for X-Plane to answer at the start, s (it may be
+    /// started after the bridge; the subscriptions are re-sent every second).
+    #[arg(long, default_value_t = 300.0)]
+    xplane_wait_s: f64,
     /// Which autopilot to play.
     #[arg(long, value_enum, default_value = "ardupilot")]
     face: FaceArg,
@@ -153,7 +157,8 @@ fn run(args: Args) -> Result<(), String> {
             let addr: std::net::SocketAddr = host
                 .parse()
                 .map_err(|e| format!("--xplane {host}: not HOST:PORT ({e})"))?;
-            Bridge::xplane(scenario, profile, &opts, addr).map_err(|e| e.to_string())?
+            Bridge::xplane(scenario, profile, &opts, addr, args.xplane_wait_s)
+                .map_err(|e| e.to_string())?
         }
         Sim::Builtin => Bridge::new(scenario, profile, &opts),
     };

@@ -87,6 +87,12 @@ pub trait Plant {
     fn on_ground(&self) -> Option<bool> {
         None
     }
+    /// Whether the state is current. False while a simulator that runs on
+    /// its own (X-Plane) is silent: the face then publishes nothing but its
+    /// heartbeat, as an autopilot with dead sensors would.
+    fn fresh(&self) -> bool {
+        true
+    }
     /// The simulator failed (a dead helper process): the run must end.
     fn broken(&self) -> Option<String> {
         None

@@ -92,6 +92,8 @@ pub struct Bridge {
     pilot_done: bool,
     report: RunReport,
     finished: bool,
+    /// The plant's state was current at the last step (see `Plant::fresh`).
+    plant_fresh: bool,
     /// Truth samples for plots and tests: (t, north, east, height), 1 Hz.
     pub track: Vec<[f64; 4]>,
     log_period_s: Option<f64>,
@@ -144,15 +146,18 @@ impl Bridge {
     /// A run on X-Plane at `addr` (real time). X-Plane must already fly the
     /// scenario's aircraft at its initial state (the bridge does not place it).
     ///
+    /// It may be started after the bridge: the bridge waits up to `wait_s`.
+    ///
     /// # Errors
-    /// X-Plane does not answer.
+    /// X-Plane does not answer within `wait_s`.
     pub fn xplane(
         scenario: Scenario,
         profile: AircraftProfile,
         opts: &BridgeOptions,
         addr: std::net::SocketAddr,
+        wait_s: f64,
     ) -> Result<Self, crate::xplane::XplaneError> {
-        let plant = crate::xplane::Xplane::connect(addr, scenario.frame(), &profile, 10.0)?;
+        let plant = crate::xplane::Xplane::connect(addr, scenario.frame(), &profile, wait_s)?;
         Ok(Self::with_plant(scenario, profile, opts, Box::new(plant)))
     }
 
@@ -257,6 +262,7 @@ impl Bridge {
             pilot_done: false,
             report,
             finished: false,
+            plant_fresh: true,
             track: Vec::new(),
             log_period_s: opts.log_period_s.filter(|p| *p > 0.0),
             log: Vec::new(),
@@ -363,6 +369,19 @@ impl Bridge {
         let wind = self.weather.sample(t, before.height_m, STEP_S);
         self.plant.step(&demand, wind, STEP_S);
         self.t_s = t + STEP_S;
+        let fresh = self.plant.fresh();
+        if fresh != self.plant_fresh {
+            self.plant_fresh = fresh;
+            self.face.simulator_fresh(fresh);
+        }
+        if !fresh {
+            // A frozen state is neither flown nor judged nor published.
+            if self.t_s >= self.scenario.duration_s {
+                self.report.outcome = Outcome::Timeout;
+                self.finished = true;
+            }
+            return self.face.telemetry_without_state(self.t_s);
+        }
         let truth = self.plant.truth();
         if crossed(t, self.t_s, 10.0) {
             // The truth every 10 s of simulated time (RUST_LOG=debug).

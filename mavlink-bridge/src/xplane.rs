@@ -10,12 +10,21 @@
 //! - `DREF\0` + f32 value + 500-byte NUL-padded dataref name (array
 //!   elements as `name[i]`).
 //!
+//! X-Plane may start after the bridge, restart mid-flight or lose packets:
+//! an X-Plane that forgets its subscriptions simply stops sending. So when
+//! nothing arrived for `SILENT_AFTER_S`, the plant says it is not fresh (the
+//! face then withholds the state: the daemon's staleness guard stops it
+//! commanding on a frozen picture) and re-sends the subscriptions, the
+//! control overrides and the engine's failure state every
+//! `RESUBSCRIBE_EVERY_S` until X-Plane answers again with every dataref.
+//!
 //! **Never tried against a real X-Plane** (it cannot be installed here): the
 //! byte layouts are tested against the documented format, every dataref
 //! against X-Plane 12.1's own catalogue (../shared/xplane/DataRefs.txt), and
 //! the backend end to end against a fake X-Plane on loopback.
 
 use std::net::{SocketAddr, UdpSocket};
+use std::time::{Duration, Instant};
 
 use masc::geo::{Geodetic, LocalFrame};
 use masc::model::weather::WindSample;
@@ -68,6 +77,16 @@ pub const WRITTEN: [&str; 12] = [
 
 /// X-Plane's failure enum value for "inoperative now".
 const FAILURE_NOW: f32 = 6.0;
+
+/// Subscription rate, Hz (the bridge steps at 50 Hz).
+const RREF_HZ: i32 = 50;
+/// Wall time without a packet after which X-Plane counts as silent: 25
+/// packets at 50 Hz, far beyond a lost datagram or a frame-rate stutter.
+pub const SILENT_AFTER_S: f64 = 0.5;
+/// While silent (or not yet heard), the subscriptions are re-sent this often.
+pub const RESUBSCRIBE_EVERY_S: f64 = 1.0;
+/// While waiting for X-Plane at the start, "waiting" is said this often.
+const WAITING_MESSAGE_EVERY_S: f64 = 5.0;
 
 /// An RREF subscription request.
 pub fn rref(freq_hz: i32, index: i32, name: &str) -> Vec<u8> {
@@ -122,6 +141,16 @@ pub enum XplaneError {
     Silent { addr: SocketAddr, secs: f64 },
 }
 
+/// Whether X-Plane is answering, as the plant last saw it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Link {
+    /// Every dataref arrived, the last packet within `SILENT_AFTER_S`.
+    Answering,
+    /// Nothing for `SILENT_AFTER_S` (or a dataref still missing after it came
+    /// back): the state is stale and subscriptions are being re-sent.
+    Silent,
+}
+
 pub struct Xplane {
     sock: UdpSocket,
     addr: SocketAddr,
@@ -135,13 +164,21 @@ pub struct Xplane {
     t_s: f64,
     truth: Truth,
     wind_ne_mps: [f64; 2],
+    link: Link,
+    last_packet_at: Option<Instant>,
+    silent_since: Instant,
+    last_subscribe_at: Instant,
     pub packets_in: u64,
     pub packets_bad: u64,
+    /// Subscription bursts sent (the first one included).
+    pub subscriptions_sent: u64,
 }
 
 impl Xplane {
     /// Connects to X-Plane at `addr`, subscribes, takes over the controls
-    /// and waits up to `wait_s` for the first complete state.
+    /// and waits up to `wait_s` for the first complete state, re-subscribing
+    /// every `RESUBSCRIBE_EVERY_S` (X-Plane may be started after the bridge:
+    /// a request sent before it listened is lost).
     ///
     /// # Errors
     /// The socket cannot be opened, or X-Plane does not answer.
@@ -182,25 +219,93 @@ impl Xplane {
                 wind_up_mps: 0.0,
             },
             wind_ne_mps: [0.0, 0.0],
+            link: Link::Silent,
+            last_packet_at: None,
+            silent_since: Instant::now(),
+            last_subscribe_at: Instant::now(),
             packets_in: 0,
             packets_bad: 0,
+            subscriptions_sent: 0,
         };
-        for (i, name) in SUBSCRIBED.iter().enumerate() {
-            me.send(&rref(50, i as i32, name));
-        }
-        for name in &WRITTEN[..2] {
-            me.send(&dref(1.0, name));
-        }
-        let deadline = std::time::Instant::now() + std::time::Duration::from_secs_f64(wait_s);
+        me.subscribe();
+        let start = Instant::now();
+        let deadline = start + Duration::from_secs_f64(wait_s);
+        let mut next_message = start + Duration::from_secs_f64(WAITING_MESSAGE_EVERY_S);
         while !me.seen.iter().all(|s| *s) {
-            if std::time::Instant::now() > deadline {
+            let now = Instant::now();
+            if now > deadline {
                 return Err(XplaneError::Silent { addr, secs: wait_s });
             }
+            if now >= next_message {
+                next_message += Duration::from_secs_f64(WAITING_MESSAGE_EVERY_S);
+                tracing::info!(%addr, waited_s = (now - start).as_secs_f64().round(), "waiting for X-Plane (is it running, with UDP on 49000?)");
+            }
+            if now - me.last_subscribe_at >= Duration::from_secs_f64(RESUBSCRIBE_EVERY_S) {
+                me.subscribe();
+            }
             me.receive();
-            std::thread::sleep(std::time::Duration::from_millis(5));
+            std::thread::sleep(Duration::from_millis(5));
         }
+        me.link = Link::Answering;
         me.update_truth(0.02);
+        tracing::info!(%addr, after_s = start.elapsed().as_secs_f64(), "X-Plane answers");
         Ok(me)
+    }
+
+    /// Whether X-Plane's state is current (false while it is silent).
+    #[must_use]
+    pub fn answering(&self) -> bool {
+        self.link == Link::Answering
+    }
+
+    /// Everything X-Plane forgets when it restarts: the state subscriptions,
+    /// the control overrides, the engine's failure state; the weather
+    /// follows at the next step.
+    fn subscribe(&mut self) {
+        for (i, name) in SUBSCRIBED.iter().enumerate() {
+            self.send(&rref(RREF_HZ, i as i32, name));
+        }
+        for name in &WRITTEN[..2] {
+            self.send(&dref(1.0, name));
+        }
+        if !self.engine_running {
+            self.send(&dref(FAILURE_NOW, WRITTEN[6]));
+        }
+        self.last_weather_t_s = f64::NEG_INFINITY;
+        self.last_subscribe_at = Instant::now();
+        self.subscriptions_sent += 1;
+    }
+
+    /// Follows X-Plane going silent and coming back (see the module's notes).
+    fn watch_link(&mut self) {
+        let now = Instant::now();
+        let quiet = self
+            .last_packet_at
+            .is_none_or(|at| now - at > Duration::from_secs_f64(SILENT_AFTER_S));
+        match self.link {
+            Link::Answering if quiet => {
+                self.link = Link::Silent;
+                self.silent_since = now;
+                // A restarted X-Plane may answer only part of what is asked
+                // at first: fresh again only once every dataref is back.
+                self.seen = [false; SUBSCRIBED.len()];
+                tracing::warn!(addr = %self.addr, silent_s = SILENT_AFTER_S, "X-Plane is silent: state withheld, re-subscribing every {RESUBSCRIBE_EVERY_S} s");
+                self.subscribe();
+            }
+            Link::Silent if !quiet && self.seen.iter().all(|s| *s) => {
+                self.link = Link::Answering;
+                tracing::info!(addr = %self.addr, silent_for_s = (now - self.silent_since).as_secs_f64(), "X-Plane answers again");
+                // Its first answer may come from a fresh start that forgot
+                // the overrides sent with the subscription: send them again.
+                self.subscribe();
+            }
+            Link::Silent
+                if now - self.last_subscribe_at >= Duration::from_secs_f64(RESUBSCRIBE_EVERY_S) =>
+            {
+                self.subscribe();
+            }
+            _ => {}
+        }
     }
 
     fn send(&self, bytes: &[u8]) {
@@ -214,6 +319,7 @@ impl Xplane {
             match parse_rref(&buf[..n]) {
                 Some(pairs) => {
                     self.packets_in += 1;
+                    self.last_packet_at = Some(Instant::now());
                     for (i, v) in pairs {
                         if let Some(slot) =
                             usize::try_from(i).ok().filter(|i| *i < SUBSCRIBED.len())
@@ -263,7 +369,10 @@ impl Plant for Xplane {
     fn step(&mut self, d: &Demand, wind: WindSample, dt_s: f64) {
         self.t_s += dt_s;
         self.receive();
-        self.update_truth(dt_s);
+        self.watch_link();
+        if self.answering() {
+            self.update_truth(dt_s);
+        }
         let v = self.values;
         let st = LoopState {
             roll_rad: v[6].to_radians(),
@@ -316,6 +425,10 @@ impl Plant for Xplane {
 
     fn name(&self) -> &'static str {
         "xplane"
+    }
+
+    fn fresh(&self) -> bool {
+        self.answering()
     }
 
     fn on_ground(&self) -> Option<bool> {
