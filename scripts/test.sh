@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
 # Runs every check CI runs: formatting, lints, and the whole test suite.
 # Sets up what the tests need first: a Python virtual environment in .venv
-# with pymavlink (the real MAVLink peer of the integration tests) and jsbsim
-# (the bridge's high-fidelity backend).
+# with pymavlink (the real MAVLink peer of the integration tests), jsbsim
+# (the bridge's high-fidelity backend) and MAVProxy (between the bridge and
+# the daemon, as sim_vehicle.py puts it).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-if ! .venv/bin/python -c "import pymavlink, jsbsim" >/dev/null 2>&1; then
+if ! .venv/bin/python -c "import pymavlink, jsbsim, MAVProxy" >/dev/null 2>&1; then
   echo "== setting up .venv with $(tr '\n' ' ' < tests/requirements.txt)"
   [ -x .venv/bin/python ] || python3 -m venv .venv
   .venv/bin/pip install --quiet --disable-pip-version-check -r tests/requirements.txt

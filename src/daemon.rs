@@ -464,12 +464,20 @@ impl Session {
                 name,
                 observed_hz,
                 requested_hz,
-            } => tracing::info!(
-                stream = name,
-                observed_hz,
-                requested_hz,
-                "stream below its rate; requested again"
-            ),
+            } => {
+                // Behind MAVProxy this is its REQUEST_DATA_STREAM resetting
+                // ArduPilot's intervals (see link::intervals): worth a record.
+                tracing::info!(
+                    stream = name,
+                    observed_hz,
+                    requested_hz,
+                    "stream below its rate; requested again"
+                );
+                self.emit(
+                    "stream_rerequested",
+                    json!({ "stream": name, "observed_hz": observed_hz, "requested_hz": requested_hz }),
+                );
+            }
             IntervalEvent::Absent { name, optional } => {
                 if optional {
                     tracing::info!(

@@ -99,8 +99,27 @@ pub struct FaceStats {
     pub set_mode_messages: u64,
     pub heading_commands: u64,
     pub interval_denied: u64,
+    /// REQUEST_DATA_STREAM messages (a ground station's stream rates).
+    pub data_stream_requests: u64,
     pub max_bank_sp_rad: f64,
 }
+
+/// (message id, MAV_DATA_STREAM group) of what the ArduPlane face streams,
+/// as ArduPlane's GCS_Mavlink.cpp groups them: RAW_SENSORS 1, EXTENDED_STATUS
+/// 2, RC_CHANNELS 3, POSITION 6, EXTRA1 10, EXTRA2 11, EXTRA3 12.
+const ARDUPLANE_STREAM_GROUPS: [(u32, u8); 11] = [
+    (27, 1),     // RAW_IMU
+    (116, 1),    // SCALED_IMU2
+    (1, 2),      // SYS_STATUS
+    (36, 3),     // SERVO_OUTPUT_RAW
+    (65, 3),     // RC_CHANNELS
+    (33, 6),     // GLOBAL_POSITION_INT
+    (30, 10),    // ATTITUDE
+    (226, 10),   // RPM
+    (11030, 10), // ESC_TELEMETRY_1_TO_4
+    (74, 11),    // VFR_HUD
+    (168, 12),   // WIND
+];
 
 #[derive(Debug, Clone, Copy)]
 struct Stream {
@@ -347,7 +366,46 @@ impl Face {
                 }
             }
             MavMessage::SET_ATTITUDE_TARGET(a) => self.on_attitude_target(a, t_s),
+            // Deprecated too, and what MAVProxy sends every 15 s (4 Hz, all
+            // streams). PX4 ignores it.
+            #[allow(deprecated)]
+            MavMessage::REQUEST_DATA_STREAM(r) if self.kind == FaceKind::ArduPlane => self
+                .on_request_data_stream(
+                    r.req_stream_id as u8,
+                    r.req_message_rate,
+                    r.start_stop,
+                    t_s,
+                ),
             _ => {}
+        }
+    }
+
+    /// As ArduPlane's GCS_MAVLINK::handle_request_data_stream: the rate of a
+    /// stream group (or of all, id 0) is set, and the interval of every
+    /// message in it is reset to that rate — whatever SET_MESSAGE_INTERVAL
+    /// asked for before (0 Hz, or start_stop 0, stops them).
+    fn on_request_data_stream(&mut self, group: u8, rate_hz: u16, start_stop: u8, t_s: f64) {
+        self.stats.data_stream_requests += 1;
+        let rate_hz = match start_stop {
+            0 => 0.0,
+            1 => f64::from(rate_hz),
+            _ => return,
+        };
+        for (id, g) in ARDUPLANE_STREAM_GROUPS {
+            if group != 0 && group != g {
+                continue;
+            }
+            if rate_hz > 0.0 {
+                self.streams.insert(
+                    id,
+                    Stream {
+                        interval_s: 1.0 / rate_hz.min(ARDUPLANE_MAX_RATE_HZ),
+                        next_t_s: t_s,
+                    },
+                );
+            } else {
+                self.streams.remove(&id);
+            }
         }
     }
 

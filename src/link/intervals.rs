@@ -23,6 +23,16 @@ use crate::params::daemon::{LinkParams, TelemetryParams};
 const MAX_REREQUESTS: u32 = 3;
 /// HOME_POSITION changes rarely; its rate is not worth a parameter.
 const HOME_POSITION_RATE_HZ: f64 = 0.5;
+/// A stream's observed rate is judged over a window holding this many
+/// expected arrivals (at least `MIN_RATE_WINDOW_S`, at most
+/// `telemetry.rate_check_period_s`): 1 s for a 20 Hz stream, so a rate that
+/// someone else on the link changed is noticed within a second or two. That
+/// happens behind MAVProxy: every 15 s it sends the autopilot
+/// REQUEST_DATA_STREAM(ALL, 4 Hz) on the link it shares with the daemon, and
+/// ArduPilot then resets the interval of every message in every stream group
+/// (GCS_MAVLINK::handle_request_data_stream) — the daemon's 20 Hz become 4.
+const RATE_WINDOW_ARRIVALS: f64 = 20.0;
+const MIN_RATE_WINDOW_S: f64 = 1.0;
 
 /// One message stream to request.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -146,10 +156,22 @@ struct Stream {
     state: RequestState,
     attempt: u32,
     sent_at: Option<Instant>,
+    window_start: Instant,
     window_count: u32,
     observed_hz: Option<f64>,
     rerequests: u32,
     absent: bool,
+}
+
+impl Stream {
+    /// How long this stream's observed rate is counted before it is judged.
+    fn window(&self, longest: Duration) -> Duration {
+        let s = (RATE_WINDOW_ARRIVALS / self.spec.rate_hz).clamp(
+            MIN_RATE_WINDOW_S,
+            longest.as_secs_f64().max(MIN_RATE_WINDOW_S),
+        );
+        Duration::from_secs_f64(s)
+    }
 }
 
 #[derive(Debug)]
@@ -158,9 +180,9 @@ pub struct IntervalManager {
     streams: Vec<Stream>,
     ack_timeout: Duration,
     retries: u32,
+    /// The longest rate window (`telemetry.rate_check_period_s`).
     check_period: Duration,
     tolerance_frac: f64,
-    window_start: Instant,
     outstanding: Option<usize>,
 }
 
@@ -173,6 +195,7 @@ impl IntervalManager {
                 state: RequestState::Queued,
                 attempt: 0,
                 sent_at: None,
+                window_start: now,
                 window_count: 0,
                 observed_hz: None,
                 rerequests: 0,
@@ -186,7 +209,6 @@ impl IntervalManager {
             retries: link.command_retries,
             check_period: Duration::from_secs_f64(t.rate_check_period_s),
             tolerance_frac: t.rate_tolerance_frac,
-            window_start: now,
             outstanding: None,
         }
     }
@@ -250,49 +272,52 @@ impl IntervalManager {
                 Some(_) => {}
             }
         }
-        // Observed-rate window.
-        let window = now.saturating_duration_since(self.window_start);
-        if window >= self.check_period {
-            let secs = window.as_secs_f64();
-            self.window_start = now;
-            for s in &mut self.streams {
-                let observed = f64::from(s.window_count) / secs;
+        // Observed-rate windows, each stream its own.
+        for s in &mut self.streams {
+            if matches!(s.state, RequestState::Queued | RequestState::AwaitingAck) {
+                // Judged from the answer on, not from before the request.
+                s.window_start = now;
                 s.window_count = 0;
-                s.observed_hz = Some(observed);
-                if matches!(
-                    s.state,
-                    RequestState::Refused(_) | RequestState::Queued | RequestState::AwaitingAck
-                ) {
-                    continue;
-                }
-                let low = observed < self.tolerance_frac * s.spec.rate_hz;
-                if !low {
-                    if s.absent {
-                        events.push(IntervalEvent::Returned {
-                            name: s.spec.name,
-                            observed_hz: observed,
-                        });
-                    }
-                    s.absent = false;
-                    s.rerequests = 0;
-                } else if s.rerequests < MAX_REREQUESTS
-                    && !(s.spec.optional && observed == 0.0 && s.rerequests >= 1)
-                {
-                    s.rerequests += 1;
-                    s.state = RequestState::Queued;
-                    s.attempt = 0;
-                    events.push(IntervalEvent::Rerequested {
+                continue;
+            }
+            let window = now.saturating_duration_since(s.window_start);
+            if window < s.window(self.check_period) {
+                continue;
+            }
+            let observed = f64::from(s.window_count) / window.as_secs_f64();
+            s.window_start = now;
+            s.window_count = 0;
+            s.observed_hz = Some(observed);
+            if matches!(s.state, RequestState::Refused(_)) {
+                continue;
+            }
+            let low = observed < self.tolerance_frac * s.spec.rate_hz;
+            if !low {
+                if s.absent {
+                    events.push(IntervalEvent::Returned {
                         name: s.spec.name,
                         observed_hz: observed,
-                        requested_hz: s.spec.rate_hz,
-                    });
-                } else if !s.absent {
-                    s.absent = true;
-                    events.push(IntervalEvent::Absent {
-                        name: s.spec.name,
-                        optional: s.spec.optional,
                     });
                 }
+                s.absent = false;
+                s.rerequests = 0;
+            } else if s.rerequests < MAX_REREQUESTS
+                && !(s.spec.optional && observed == 0.0 && s.rerequests >= 1)
+            {
+                s.rerequests += 1;
+                s.state = RequestState::Queued;
+                s.attempt = 0;
+                events.push(IntervalEvent::Rerequested {
+                    name: s.spec.name,
+                    observed_hz: observed,
+                    requested_hz: s.spec.rate_hz,
+                });
+            } else if !s.absent {
+                s.absent = true;
+                events.push(IntervalEvent::Absent {
+                    name: s.spec.name,
+                    optional: s.spec.optional,
+                });
             }
         }
         // Next request, one at a time.
@@ -317,11 +342,11 @@ impl IntervalManager {
     /// intervals are per link and lost on reboot).
     pub fn restart(&mut self, now: Instant) {
         self.outstanding = None;
-        self.window_start = now;
         for s in &mut self.streams {
             s.state = RequestState::Queued;
             s.attempt = 0;
             s.sent_at = None;
+            s.window_start = now;
             s.window_count = 0;
             s.rerequests = 0;
         }
@@ -460,7 +485,12 @@ mod tests {
         let mut events = Vec::new();
         for _ in 0..20 {
             let (msg, ev) = m.poll(t);
+            let gave_up = ev.contains(&IntervalEvent::NoAck { name: "ATTITUDE" });
             events.extend(ev);
+            if gave_up {
+                // (From here the rate check may ask again: not this test.)
+                break;
+            }
             if let Some(msg) = msg {
                 if requested_id(&msg).0 != 30 {
                     break;
@@ -541,5 +571,52 @@ mod tests {
             name: "RPM",
             optional: true
         }));
+    }
+
+    #[test]
+    fn a_rate_someone_else_lowered_is_noticed_within_two_seconds() {
+        // Given every stream accepted and arriving at its rate,
+        let p = params();
+        let t0 = Instant::now();
+        let mut m = IntervalManager::new(ardupilot(), &p.link, &p.telemetry, t0);
+        while let (Some(_), _) = m.poll(t0) {
+            m.on_ack(&ack(MavResult::MAV_RESULT_ACCEPTED));
+        }
+        let rate = p.telemetry.attitude_rate_hz;
+        assert!(rate >= 10.0, "the case is a fast stream");
+        // when ATTITUDE falls to 4 Hz at 10 s (MAVProxy's REQUEST_DATA_STREAM
+        // reset on ArduPilot),
+        let step = Duration::from_millis(10);
+        let mut t = t0;
+        let mut next_arrival = t0;
+        let mut rerequested_at = None;
+        while t < t0 + Duration::from_secs(14) && rerequested_at.is_none() {
+            t += step;
+            let hz = if t < t0 + Duration::from_secs(10) {
+                rate
+            } else {
+                4.0
+            };
+            if t >= next_arrival {
+                m.on_message(30);
+                next_arrival += Duration::from_secs_f64(1.0 / hz);
+            }
+            let (_, ev) = m.poll(t);
+            if ev.iter().any(|e| {
+                matches!(
+                    e,
+                    IntervalEvent::Rerequested {
+                        name: "ATTITUDE",
+                        ..
+                    }
+                )
+            }) {
+                rerequested_at = Some(t - t0);
+            }
+        }
+        // then it is asked for again within 2 s, not at the next 5 s check.
+        let at = rerequested_at.expect("ATTITUDE re-requested").as_secs_f64();
+        assert!((10.0..12.0).contains(&at), "re-requested at {at} s");
+        assert!(p.telemetry.rate_check_period_s >= 5.0);
     }
 }
