@@ -48,10 +48,17 @@ pub const ACCEL_NORMAL_FRAC: f64 = 0.2;
 /// 40 % throttle and 58 m/s read as a failure without RPM.
 pub const ACCEL_MIN_THRUST_FRAC: f64 = 0.75;
 /// A throttle reduction of more than this within [`THROTTLE_WINDOW_S`]
-/// makes deceleration expected for [`THROTTLE_HOLDOFF_S`].
+/// keeps the acceleration from counting for [`THROTTLE_HOLDOFF_S`]: long
+/// enough for a throttle report that lags the IMU (VFR_HUD at 10 Hz, a frame
+/// lost) to catch up, and no longer. After a cut the expectation is taken
+/// at the new throttle at once while the engine's thrust decays with its
+/// RPM, so the specific force reads *above* the expectation — no false
+/// alarm to hold off. (It was 6 s: in rough air an autopilot's TECS moves
+/// the throttle by 0.2 in a second or two, and a failure that followed such
+/// a dip went undetected without RPM for 6 s more: 8.2 s worst on seed 3.)
 pub const THROTTLE_CUT_FRAC: f64 = 0.15;
 pub const THROTTLE_WINDOW_S: f64 = 2.0;
-pub const THROTTLE_HOLDOFF_S: f64 = 6.0;
+pub const THROTTLE_HOLDOFF_S: f64 = 0.5;
 
 /// RPM that rose by more than this share of the expected RPM within
 /// [`RPM_TREND_WINDOW_S`] is spooling up, not failing.
