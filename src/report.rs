@@ -15,8 +15,11 @@ pub enum Outcome {
     Timeout,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct TouchdownReport {
+    /// The runway `along_m` and `cross_m` are measured on: the one whose
+    /// rectangle holds the touchdown, else the one with the nearest threshold.
+    pub runway: String,
     pub t_s: f64,
     pub along_m: f64,
     pub cross_m: f64,
@@ -80,9 +83,10 @@ pub fn judge_contact(
             da.total_cmp(&db)
         })
     });
-    let td = reference.map(|(_, r)| {
+    let td = reference.map(|(name, r)| {
         let (along_m, cross_m) = r.along_cross(p);
         TouchdownReport {
+            runway: name.clone(),
             t_s: contact.t_s,
             along_m,
             cross_m,

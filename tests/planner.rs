@@ -205,7 +205,7 @@ fn sim_lands_every_scenario_on_its_site_within_the_criteria() {
             .into_iter()
             .find(|s| Some(&s.name) == r.site.as_ref())
             .unwrap();
-        let td = r.touchdown.unwrap();
+        let td = r.touchdown.as_ref().unwrap();
         assert!(
             td.along_m >= 0.0 && td.along_m <= site.length_m / 2.0,
             "{}: first half: {td:?}",

@@ -13,13 +13,14 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use masc::daemon::Session;
-use masc::model::weather::Rng;
+use masc::model::weather::{Rng, WindField};
 use masc::params::{AircraftProfile, DaemonParams, Scenario, SiteSet};
 use masc::report::Outcome;
 use plotters::prelude::*;
 use rayon::prelude::*;
 
 use crate::inprocess;
+use crate::judge;
 use crate::world::{Bridge, BridgeOptions, JsbsimTurbulence};
 
 /// Which plant flies the campaign.
@@ -112,6 +113,8 @@ pub struct CaseResult {
     /// The scenario's weather: turbulence, %, and steady wind, kt.
     pub turbulence_pct: f64,
     pub wind_kts: f64,
+    /// The weather is inside the profile's `[operating_envelope]`.
+    pub inside_envelope: bool,
     /// Some site was feasible at the failure.
     pub any_feasible: bool,
     /// The site chosen at the failure was predicted feasible.
@@ -123,15 +126,26 @@ pub struct CaseResult {
     pub cross_m: Option<f64>,
     pub heading_err_deg: Option<f64>,
     pub sink_mps: Option<f64>,
+    pub touchdown_bank_deg: Option<f64>,
+    /// The miss along the intended runway as height, m (see
+    /// [`judge::touchdown_height_error_m`]); `None` off that runway's axis.
+    pub touchdown_height_error_m: Option<f64>,
+    /// The ground-level wind (shear included) at the runway landed on, else
+    /// the one intended, kt: tailwind (negative: headwind) and crosswind.
+    pub ground_tailwind_kts: Option<f64>,
+    pub ground_crosswind_kts: Option<f64>,
     pub min_airspeed_over_stall: f64,
     pub max_bank_deg: f64,
     pub predicted_s: Option<f64>,
     pub flown_s: Option<f64>,
     pub detection_s: Option<f64>,
     pub switches: usize,
-    /// Met every validation criterion on the intended site.
-    pub success: bool,
-    pub why_not: Option<String>,
+    /// On a runway, either way, undamaged ([`judge::safe`]).
+    pub safe: bool,
+    pub why_not_safe: Option<String>,
+    /// Met every validation criterion on the intended site ([`judge::precise`]).
+    pub precise: bool,
+    pub why_not_precise: Option<String>,
 }
 
 /// A random scenario, as a scenario file's text (deterministic in `seed`).
@@ -277,6 +291,9 @@ fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
     let scenario = Scenario::load(&file).map_err(|e| e.to_string())?;
     let sites = SiteSet::load(&file).map_err(|e| e.to_string())?;
     let stall = profile.engine_out.stall_speed_mps;
+    let glide_ratio = profile.engine_out.glide_ratio;
+    let envelope = profile.operating_envelope.clone();
+    let touchdown_frac = p.guidance.touchdown_frac;
     let session = Session::with_aircraft(p, profile.clone(), Some(sites));
     let opts = BridgeOptions {
         face: args.face,
@@ -312,54 +329,62 @@ fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
         .and_then(|e| e.t_s)
         .map(|t| t - failure_vehicle_s);
     let (predicted_s, flown_s) = run.landing_times_s();
-    let td = run.report.touchdown;
+    let td = run.report.touchdown.clone();
     let site = run.report.site.clone();
-    let site_spec = masc::sim::candidates(&scenario)
-        .into_iter()
-        .find(|c| Some(&c.name) == site.as_ref())
-        .map(|c| c.runway);
-    let mut why_not = Vec::new();
-    if run.report.outcome != Outcome::Landed {
-        why_not.push(format!("{:?}", run.report.outcome));
-    }
-    if site.is_some() && site != intended {
-        why_not.push(format!("landed on {site:?}, intended {intended:?}"));
-    }
-    if let (Some(td), Some(s)) = (td, &site_spec) {
-        if !(0.0..=s.length_m / 2.0).contains(&td.along_m) {
-            why_not.push(format!("along {:.0} m", td.along_m));
-        }
-        if td.cross_m.abs() > s.width_m / 4.0 {
-            why_not.push(format!("cross {:+.1} m", td.cross_m));
-        }
-        if td.heading_err_deg.abs() > 10.0 {
-            why_not.push(format!("heading {:+.1}°", td.heading_err_deg));
-        }
-        if td.sink_mps > 2.5 {
-            why_not.push(format!("sink {:.2} m/s", td.sink_mps));
-        }
-    }
-    if run.report.min_airspeed_mps < 1.1 * stall {
-        why_not.push(format!("airspeed {:.1} m/s", run.report.min_airspeed_mps));
-    }
-    if run.report.max_bank_deg > 31.0 {
-        why_not.push(format!("bank {:.1}°", run.report.max_bank_deg));
-    }
+    let runways = masc::sim::candidates(&scenario);
+    let runway_named = |name: Option<&String>| {
+        runways
+            .iter()
+            .find(|c| Some(&c.name) == name)
+            .map(|c| c.runway)
+    };
+    let touchdown_runway = runway_named(td.as_ref().map(|t| &t.runway));
+    let intended_runway = runway_named(intended.as_ref());
+    let safe = judge::safe(&run.report, stall);
+    let precise = judge::precise(
+        &run.report,
+        intended.as_deref(),
+        touchdown_runway.as_ref(),
+        stall,
+    );
+    // The ground-level wind (the steady wind turned by the shear) along and
+    // across the runway landed on, else the one intended.
+    let ground_wind = WindField::new(
+        &scenario.weather,
+        scenario.initial.height_m,
+        scenario.terrain.height_m,
+    )
+    .mean_ne_mps(scenario.terrain.height_m);
+    let wind_runway = site.as_ref().and(touchdown_runway).or(intended_runway);
+    let (tailwind_kts, crosswind_kts) = wind_runway
+        .map(|r| judge::runway_wind_kts(ground_wind, r.heading_rad))
+        .unzip();
+    let height_error_m = match (&td, intended_runway) {
+        (Some(t), Some(r)) if Some(&t.runway) == intended.as_ref() => Some(
+            judge::touchdown_height_error_m(t.along_m, touchdown_frac * r.length_m, glide_ratio),
+        ),
+        _ => None,
+    };
     Ok(CaseResult {
         index,
         seed,
         scenario_file: file,
         turbulence_pct: scenario.weather.turbulence_pct,
         wind_kts: scenario.weather.wind_speed_kts,
+        inside_envelope: judge::inside_envelope(&envelope, &scenario.weather),
         any_feasible,
         chosen_feasible,
         intended,
         outcome: run.report.outcome,
         site,
-        along_m: td.map(|t| t.along_m),
-        cross_m: td.map(|t| t.cross_m),
-        heading_err_deg: td.map(|t| t.heading_err_deg),
-        sink_mps: td.map(|t| t.sink_mps),
+        along_m: td.as_ref().map(|t| t.along_m),
+        cross_m: td.as_ref().map(|t| t.cross_m),
+        heading_err_deg: td.as_ref().map(|t| t.heading_err_deg),
+        sink_mps: td.as_ref().map(|t| t.sink_mps),
+        touchdown_bank_deg: td.as_ref().map(|t| t.bank_deg),
+        touchdown_height_error_m: height_error_m,
+        ground_tailwind_kts: tailwind_kts,
+        ground_crosswind_kts: crosswind_kts,
         min_airspeed_over_stall: run.report.min_airspeed_mps / stall,
         max_bank_deg: run.report.max_bank_deg,
         predicted_s,
@@ -370,54 +395,123 @@ fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
             .iter()
             .filter(|e| e.event == "site_switched")
             .count(),
-        success: why_not.is_empty(),
-        why_not: (!why_not.is_empty()).then(|| why_not.join("; ")),
+        safe: safe.holds,
+        why_not_safe: safe.reasons(),
+        precise: precise.holds,
+        why_not_precise: precise.reasons(),
     })
 }
 
-/// A row of the weather table: its name, the bin [lo, hi) and what is binned.
-type WeatherBin = (&'static str, f64, f64, fn(&CaseResult) -> f64);
+/// A row of a weather table: its name, the bin [lo, hi) and what is binned
+/// (`None`: the case has no such figure and sits in no bin).
+type WeatherBin = (&'static str, f64, f64, fn(&CaseResult) -> Option<f64>);
 
-/// Success among the cases with a feasible site, by turbulence and by
-/// wind: where the system stops coping.
-fn by_weather(reachable: &[&CaseResult]) -> String {
-    let mut s = String::from(
-        "**Success by weather** (cases with a feasible site):\n\n| weather | successes | rate |\n|---|---|---|\n",
-    );
-    let bins: [WeatherBin; 6] = [
-        ("turbulence 0–10 %", 0.0, 10.0, |c| c.turbulence_pct),
-        ("turbulence 10–20 %", 10.0, 20.0, |c| c.turbulence_pct),
-        ("turbulence ≥ 20 %", 20.0, f64::INFINITY, |c| {
-            c.turbulence_pct
+/// "k/n = p %" of the cases that meet `f`.
+fn share(cases: &[&CaseResult], f: fn(&CaseResult) -> bool) -> String {
+    let k = cases.iter().filter(|c| f(c)).count();
+    if cases.is_empty() {
+        return "0/0".to_string();
+    }
+    format!(
+        "{k}/{} = {}",
+        cases.len(),
+        pct(k as f64 / cases.len().max(1) as f64)
+    )
+}
+
+/// Safe and precise among `cases`, by turbulence, by wind, and by the
+/// ground-level cross- and tailwind at the touchdown runway: where the
+/// system stops coping.
+fn by_weather(cases: &[&CaseResult]) -> String {
+    let mut s = String::from("| weather | cases | safe | precise |\n|---|---|---|---|\n");
+    let bins: [WeatherBin; 14] = [
+        ("turbulence 0–10 %", 0.0, 10.0, |c| Some(c.turbulence_pct)),
+        ("turbulence 10–20 %", 10.0, 20.0, |c| {
+            Some(c.turbulence_pct)
         }),
-        ("wind 0–10 kt", 0.0, 10.0, |c| c.wind_kts),
-        ("wind 10–20 kt", 10.0, 20.0, |c| c.wind_kts),
-        ("wind ≥ 20 kt", 20.0, f64::INFINITY, |c| c.wind_kts),
+        ("turbulence ≥ 20 %", 20.0, f64::INFINITY, |c| {
+            Some(c.turbulence_pct)
+        }),
+        ("wind 0–10 kt", 0.0, 10.0, |c| Some(c.wind_kts)),
+        ("wind 10–20 kt", 10.0, 20.0, |c| Some(c.wind_kts)),
+        ("wind ≥ 20 kt", 20.0, f64::INFINITY, |c| Some(c.wind_kts)),
+        ("ground crosswind 0–5 kt", 0.0, 5.0, |c| {
+            c.ground_crosswind_kts
+        }),
+        ("ground crosswind 5–10 kt", 5.0, 10.0, |c| {
+            c.ground_crosswind_kts
+        }),
+        ("ground crosswind 10–15 kt", 10.0, 15.0, |c| {
+            c.ground_crosswind_kts
+        }),
+        ("ground crosswind ≥ 15 kt", 15.0, f64::INFINITY, |c| {
+            c.ground_crosswind_kts
+        }),
+        ("ground headwind", f64::NEG_INFINITY, 0.0, |c| {
+            c.ground_tailwind_kts
+        }),
+        ("ground tailwind 0–5 kt", 0.0, 5.0, |c| {
+            c.ground_tailwind_kts
+        }),
+        ("ground tailwind 5–10 kt", 5.0, 10.0, |c| {
+            c.ground_tailwind_kts
+        }),
+        ("ground tailwind ≥ 10 kt", 10.0, f64::INFINITY, |c| {
+            c.ground_tailwind_kts
+        }),
     ];
     for (name, lo, hi, of) in bins {
-        let in_bin: Vec<&&CaseResult> = reachable
+        let in_bin: Vec<&CaseResult> = cases
             .iter()
-            .filter(|c| (lo..hi).contains(&of(c)))
+            .copied()
+            .filter(|c| of(c).is_some_and(|x| (lo..hi).contains(&x)))
             .collect();
-        let k = in_bin.iter().filter(|c| c.success).count();
         let _ = writeln!(
             s,
-            "| {name} | {k}/{} | {} |",
+            "| {name} | {} | {} | {} |",
             in_bin.len(),
-            pct(k as f64 / in_bin.len().max(1) as f64)
+            share(&in_bin, |c| c.safe),
+            share(&in_bin, |c| c.precise)
         );
     }
     s.push('\n');
     s
 }
 
-/// How many of the cases with a feasible site failed each criterion (a
-/// case may fail several).
-fn failure_reasons(reachable: &[&CaseResult]) -> String {
+/// The touchdown height error's mean and standard deviation per
+/// turbulence bin, over the touchdowns on the intended runway's axis.
+fn height_error_by_turbulence(cases: &[&CaseResult]) -> String {
+    let mut s = String::from("| turbulence | touchdowns | mean | σ |\n|---|---|---|---|\n");
+    for (name, lo, hi) in [
+        ("0–10 %", 0.0, 10.0),
+        ("10–20 %", 10.0, 20.0),
+        ("≥ 20 %", 20.0, f64::INFINITY),
+    ] {
+        let e: Vec<f64> = cases
+            .iter()
+            .filter(|c| (lo..hi).contains(&c.turbulence_pct))
+            .filter_map(|c| c.touchdown_height_error_m)
+            .collect();
+        let n = e.len() as f64;
+        let mean = e.iter().sum::<f64>() / n.max(1.0);
+        let sd = (e.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
+        if e.len() < 2 {
+            let _ = writeln!(s, "| {name} | {} | — | — |", e.len());
+        } else {
+            let _ = writeln!(s, "| {name} | {} | {mean:+.0} m | {sd:.0} m |", e.len());
+        }
+    }
+    s.push('\n');
+    s
+}
+
+/// How many of `cases` failed each criterion of a verdict (a case may fail
+/// several), from its `"; "`-joined reasons.
+fn failure_reasons(cases: &[&CaseResult], why: fn(&CaseResult) -> Option<&str>) -> String {
     let mut counts: Vec<(String, usize)> = Vec::new();
-    for c in reachable {
-        for why in c.why_not.iter().flat_map(|w| w.split("; ")) {
-            let kind = why.split_whitespace().next().unwrap_or(why).to_string();
+    for c in cases {
+        for w in why(c).into_iter().flat_map(|w| w.split("; ")) {
+            let kind = w.split_whitespace().next().unwrap_or(w).to_string();
             match counts.iter_mut().find(|(k, _)| *k == kind) {
                 Some((_, n)) => *n += 1,
                 None => counts.push((kind, 1)),
@@ -425,7 +519,7 @@ fn failure_reasons(reachable: &[&CaseResult]) -> String {
         }
     }
     counts.sort_by(|a, b| b.1.cmp(&a.1).then_with(|| a.0.cmp(&b.0)));
-    let mut s = String::from("**Why the others failed** (cases with a feasible site; a case may fail several criteria):\n\n| criterion | cases |\n|---|---|\n");
+    let mut s = String::from("| criterion | cases |\n|---|---|\n");
     for (kind, n) in counts {
         let _ = writeln!(s, "| {kind} | {n} |");
     }
@@ -461,15 +555,22 @@ pub fn run(args: &CampaignArgs) -> Result<Vec<CaseResult>, String> {
         "case",
         |i| fly_case(args, i),
         |r| {
-            if r.as_ref().is_ok_and(|c| c.success) {
+            if r.as_ref().is_ok_and(|c| c.safe) {
                 ok.fetch_add(1, Ordering::Relaxed);
             }
             let what = match r {
-                Ok(c) if c.success => "ok".to_string(),
-                Ok(c) => c.why_not.clone().unwrap_or_default(),
+                Ok(c) if c.precise => "safe, precise".to_string(),
+                Ok(c) if c.safe => format!(
+                    "safe; not precise: {}",
+                    c.why_not_precise.as_deref().unwrap_or_default()
+                ),
+                Ok(c) => format!(
+                    "not safe: {}",
+                    c.why_not_safe.as_deref().unwrap_or_default()
+                ),
                 Err(e) => format!("error: {e}"),
             };
-            format!("{what}  ({} successes)", ok.load(Ordering::Relaxed))
+            format!("{what}  ({} safe)", ok.load(Ordering::Relaxed))
         },
     )?;
     results.sort_by_key(|c| c.index);
@@ -579,17 +680,65 @@ fn summary(args: &CampaignArgs, r: &[CaseResult], wall_s: f64) -> String {
         wall_s
     );
     let reachable: Vec<&CaseResult> = r.iter().filter(|c| c.any_feasible).collect();
-    let k = reachable.iter().filter(|c| c.success).count();
-    let (lo, hi) = wilson(k, reachable.len());
+    let envelope = DaemonParams::load(&args.params, &face_overrides(args.face))
+        .ok()
+        .and_then(|p| AircraftProfile::load(&p.aircraft_path()).ok())
+        .map_or_else(
+            || "the profile's operating envelope".to_string(),
+            |p| {
+                format!(
+                    "wind ≤ {} kt, turbulence ≤ {} %",
+                    p.operating_envelope.wind_max_kts, p.operating_envelope.turbulence_max_pct
+                )
+            },
+        );
     let _ = writeln!(
         s,
-        "**Success** (landed on the intended site meeting every criterion: first half of the runway, within a quarter of its width, heading ≤ 10°, sink ≤ 2.5 m/s, airspeed ≥ 1.1 × stall, bank ≤ 31°), among the {} cases where some site was feasible at the failure: **{k}/{} = {}** (95 % Wilson interval {}–{}).\n",
-        reachable.len(),
-        reachable.len(),
-        pct(k as f64 / reachable.len().max(1) as f64),
-        pct(lo),
-        pct(hi)
+        "Each case is judged twice. **Safe**: contact on a runway surface (any, either way), sink ≤ {} m/s and bank ≤ {}° at contact, airspeed never below {} × stall, bank never beyond {}°. **Precise**: the intended runway's first half, within a quarter of its width, heading ≤ {}°, sink ≤ {} m/s, airspeed ≥ {} × stall, bank ≤ {}° all along. The operating envelope is the weather alone: {envelope}.\n",
+        judge::SAFE_SINK_MAX_MPS,
+        judge::SAFE_CONTACT_BANK_MAX_DEG,
+        judge::STALL_MARGIN,
+        judge::SAFE_BANK_MAX_DEG,
+        judge::PRECISE_HEADING_MAX_DEG,
+        judge::SAFE_SINK_MAX_MPS,
+        judge::STALL_MARGIN,
+        judge::PRECISE_BANK_MAX_DEG,
     );
+    let _ = writeln!(
+        s,
+        "| cases | n | safe (95 % Wilson) | precise (95 % Wilson) |\n|---|---|---|---|"
+    );
+    let inside: Vec<&CaseResult> = reachable
+        .iter()
+        .copied()
+        .filter(|c| c.inside_envelope)
+        .collect();
+    let outside: Vec<&CaseResult> = reachable
+        .iter()
+        .copied()
+        .filter(|c| !c.inside_envelope)
+        .collect();
+    let infeasible: Vec<&CaseResult> = r.iter().filter(|c| !c.any_feasible).collect();
+    for (name, cases) in [
+        ("feasible at the failure, inside the envelope", &inside),
+        ("feasible at the failure, outside the envelope", &outside),
+        ("**all feasible at the failure**", &reachable),
+        ("no site feasible at the failure", &infeasible),
+    ] {
+        let with_ci = |f: fn(&CaseResult) -> bool| {
+            let k = cases.iter().filter(|c| f(c)).count();
+            let (lo, hi) = wilson(k, cases.len());
+            format!("{} ({}–{})", share(cases, f), pct(lo), pct(hi))
+        };
+        let _ = writeln!(
+            s,
+            "| {name} | {} | {} | {} |",
+            cases.len(),
+            with_ci(|c| c.safe),
+            with_ci(|c| c.precise)
+        );
+    }
+    s.push('\n');
     let none = r.len() - reachable.len();
     let none_landed = r
         .iter()
@@ -639,10 +788,22 @@ fn summary(args: &CampaignArgs, r: &[CaseResult], wall_s: f64) -> String {
         quantile(det, 1.0)
     );
     let _ = writeln!(s, "Plots: `touchdowns.svg` (along/across the runway), `prediction.svg` (error distribution).\n");
+    let _ = writeln!(s, "## By weather\n\nCases feasible at the failure; the ground wind is the steady wind turned by the shear, at the runway landed on (else the one intended).\n");
     s.push_str(&by_weather(&reachable));
-    s.push_str(&failure_reasons(&reachable));
-    let mut worst: Vec<&CaseResult> = r.iter().filter(|c| !c.success).collect();
-    worst.sort_by(|a, b| a.any_feasible.cmp(&b.any_feasible).reverse());
+    let _ = writeln!(s, "**Touchdown height error** (the miss along the intended runway from its aimed point, divided by the glide ratio: the height the aircraft had too much (+) or too little; touchdowns on that runway's axis only):\n");
+    s.push_str(&height_error_by_turbulence(&reachable));
+    let _ = writeln!(
+        s,
+        "**Why not safe** (cases feasible at the failure; a case may fail several criteria):\n"
+    );
+    s.push_str(&failure_reasons(&reachable, |c| c.why_not_safe.as_deref()));
+    let _ = writeln!(s, "**Why not precise** (the same cases):\n");
+    s.push_str(&failure_reasons(&reachable, |c| {
+        c.why_not_precise.as_deref()
+    }));
+    // Unsafe before merely imprecise, feasible before infeasible.
+    let mut worst: Vec<&CaseResult> = r.iter().filter(|c| !c.precise).collect();
+    worst.sort_by_key(|c| (c.safe, !c.any_feasible));
     let sim = match &args.backend {
         Backend::Builtin => "builtin",
         Backend::Jsbsim {
@@ -654,16 +815,18 @@ fn summary(args: &CampaignArgs, r: &[CaseResult], wall_s: f64) -> String {
             ..
         } => "jsbsim --jsbsim-turbulence masc",
     };
-    let _ = writeln!(s, "## Failed cases\n\nRe-fly one with `masc-campaign --seed {} --sim {sim} --case N` (the same draw; every case's events are in `events/campaign-NNN.jsonl`), or fly its scenario file with `mavlink-bridge` and `masc run`.\n\n| case | seed | feasible at failure | outcome | why | file |\n|---|---|---|---|---|---|", args.seed);
-    for c in worst.iter().take(20) {
+    let _ = writeln!(s, "## Failed cases\n\nNot precise, the unsafe first. Re-fly one with `masc-campaign --seed {} --sim {sim} --case N` (the same draw; every case's events are in `events/campaign-NNN.jsonl`), or fly its scenario file with `mavlink-bridge` and `masc run`.\n\n| case | seed | feasible at failure | in envelope | outcome | not safe | not precise | file |\n|---|---|---|---|---|---|---|---|", args.seed);
+    for c in worst.iter().take(30) {
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {:?} | {} | `{}` |",
+            "| {} | {} | {} | {} | {:?} | {} | {} | `{}` |",
             c.index,
             c.seed,
             c.any_feasible,
+            c.inside_envelope,
             c.outcome,
-            c.why_not.as_deref().unwrap_or(""),
+            c.why_not_safe.as_deref().unwrap_or(""),
+            c.why_not_precise.as_deref().unwrap_or(""),
             c.scenario_file.display()
         );
     }
@@ -691,7 +854,7 @@ fn draw_touchdowns(path: &Path, r: &[CaseResult]) -> Result<(), String> {
         .map_err(|e| e.to_string())?;
     let pts = |ok: bool| {
         r.iter()
-            .filter(move |c| c.success == ok)
+            .filter(move |c| c.precise == ok)
             .filter_map(|c| {
                 Some((
                     c.along_m?.clamp(-199.0, 1199.0),
@@ -707,7 +870,7 @@ fn draw_touchdowns(path: &Path, r: &[CaseResult]) -> Result<(), String> {
                 .map(|p| Circle::new(p, 3, GREEN.filled())),
         )
         .map_err(|e| e.to_string())?
-        .label("success")
+        .label("precise")
         .legend(|(x, y)| Circle::new((x, y), 3, GREEN.filled()));
     chart
         .draw_series(
@@ -716,7 +879,7 @@ fn draw_touchdowns(path: &Path, r: &[CaseResult]) -> Result<(), String> {
                 .map(|p| Circle::new(p, 3, RED.filled())),
         )
         .map_err(|e| e.to_string())?
-        .label("failed a criterion")
+        .label("not precise")
         .legend(|(x, y)| Circle::new((x, y), 3, RED.filled()));
     chart
         .configure_series_labels()

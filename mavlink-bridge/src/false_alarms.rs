@@ -217,7 +217,11 @@ pub fn fly_file(
             .collect()
     };
     // The whole flight, unless it ended on the ground.
-    let flown_s = run.report.touchdown.map_or(scenario.duration_s, |t| t.t_s);
+    let flown_s = run
+        .report
+        .touchdown
+        .as_ref()
+        .map_or(scenario.duration_s, |t| t.t_s);
     let mut seconds: Vec<(String, f64)> = Vec::new();
     let mut add = |k: &str, s: f64| match seconds.iter_mut().find(|(n, _)| n == k) {
         Some((_, v)) => *v += s,

@@ -65,7 +65,7 @@ impl LoopRun {
     pub fn landing_times_s(&self) -> (Option<f64>, Option<f64>) {
         let sel = self.events.iter().find(|e| e.event == "site_selected");
         let predicted = sel.and_then(|e| e.detail["predicted_landing_time_s"].as_f64());
-        let flown = match (self.report.touchdown, sel.and_then(|e| e.t_s)) {
+        let flown = match (self.report.touchdown.as_ref(), sel.and_then(|e| e.t_s)) {
             // Event times are the face's clock, which runs BOOT_OFFSET_S ahead.
             (Some(td), Some(t_sel)) => Some(td.t_s + crate::BOOT_OFFSET_S - t_sel),
             _ => None,

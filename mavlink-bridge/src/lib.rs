@@ -9,6 +9,7 @@ pub mod false_alarms;
 pub mod flightlog;
 pub mod inprocess;
 pub mod jsbsim;
+pub mod judge;
 pub mod loops;
 pub mod plant;
 pub mod world;

@@ -42,26 +42,81 @@ fn a_seeded_campaign_flies_summarises_and_plots() {
     assert!(!errs.is_empty() && errs[errs.len() / 2] <= 5.0, "{errs:?}");
     let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
     assert!(
-        summary.contains("**Success**") && summary.contains("Wilson"),
+        summary.contains("**Safe**")
+            && summary.contains("**Precise**")
+            && summary.contains("Wilson"),
         "{summary}"
     );
-    // By weather: the turbulence rows and the wind rows each share out all
-    // the cases with a feasible site and all their successes.
+    // The verdicts agree with what was flown: precise implies safe, safe
+    // implies contact on a runway.
+    for c in &r {
+        assert!(
+            !c.precise || c.safe,
+            "case {}: precise but not safe",
+            c.index
+        );
+        assert!(
+            !c.safe || c.site.is_some(),
+            "case {}: safe off a runway",
+            c.index
+        );
+        assert_eq!(c.safe, c.why_not_safe.is_none());
+        assert_eq!(c.precise, c.why_not_precise.is_none());
+    }
+    // Inside + outside the envelope is all the feasible cases, with their
+    // safe and precise counts ("k/n = p %" cells).
     let feasible: Vec<_> = r.iter().filter(|c| c.any_feasible).collect();
-    let ok = feasible.iter().filter(|c| c.success).count();
+    let cell = |l: &str, col: usize| -> (usize, usize) {
+        let c = l.split('|').nth(col).unwrap().trim();
+        let (k, rest) = c.split_once('/').unwrap();
+        (
+            k.parse().unwrap(),
+            rest.split_whitespace().next().unwrap().parse().unwrap(),
+        )
+    };
+    let row = |name: &str| {
+        summary
+            .lines()
+            .find(|l| l.starts_with(&format!("| {name}")))
+            .unwrap_or_else(|| panic!("{name}:\n{summary}"))
+    };
+    let safe = feasible.iter().filter(|c| c.safe).count();
+    let precise = feasible.iter().filter(|c| c.precise).count();
+    let (si, ni) = cell(row("feasible at the failure, inside"), 3);
+    let (so, no) = cell(row("feasible at the failure, outside"), 3);
+    assert_eq!((si + so, ni + no), (safe, feasible.len()), "{summary}");
+    assert_eq!(cell(row("**all feasible"), 4), (precise, feasible.len()));
+    // By weather: the turbulence rows share out all the feasible cases and
+    // their safe landings, and so do the wind rows.
     for group in ["| turbulence", "| wind"] {
         let (k, n) = summary
             .lines()
-            .filter(|l| l.starts_with(group))
-            .map(|l| {
-                let cell = l.split('|').nth(2).unwrap().trim();
-                let (k, n) = cell.split_once('/').unwrap();
-                (k.parse::<usize>().unwrap(), n.parse::<usize>().unwrap())
-            })
+            .filter(|l| l.starts_with(group) && l.contains('/'))
+            .map(|l| cell(l, 3))
             .fold((0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
-        assert_eq!((k, n), (ok, feasible.len()), "{group}:\n{summary}");
+        assert_eq!((k, n), (safe, feasible.len()), "{group}:\n{summary}");
     }
-    assert!(summary.contains("**Why the others failed**"), "{summary}");
+    assert!(
+        summary.contains("**Why not safe**") && summary.contains("**Touchdown height error**"),
+        "{summary}"
+    );
+    // results.json carries both verdicts, the contact bank and the ground wind.
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    for key in [
+        "safe",
+        "precise",
+        "inside_envelope",
+        "touchdown_bank_deg",
+        "ground_tailwind_kts",
+        "ground_crosswind_kts",
+        "touchdown_height_error_m",
+    ] {
+        assert!(
+            json[0].get(key).is_some(),
+            "{key} missing from results.json"
+        );
+    }
     for f in ["touchdowns.svg", "prediction.svg", "results.json"] {
         assert!(out.join(f).metadata().unwrap().len() > 500, "{f}");
     }

@@ -122,7 +122,7 @@ fn arduplane_sitl_plane_lands_from_120_190_and_400_m_within_the_25_degree_clamp(
             r.report
         );
         assert_eq!(r.report.site.as_deref(), Some("strip"));
-        let td = r.report.touchdown.unwrap();
+        let td = r.report.touchdown.clone().unwrap();
         assert!(
             td.along_m < 150.0 && td.cross_m.abs() < 7.5,
             "{h} m: {td:?}"
@@ -535,7 +535,7 @@ fn the_paper_scenarios_land_through_the_arduplane_face_within_the_criteria() {
         let r = run(&rel, "params/masc.toml", FaceKind::ArduPlane, &[]);
         let intended = r.intended_site();
         // Failure to touchdown: predicted at the failure against flown.
-        let td = r.report.touchdown.expect("touched down");
+        let td = r.report.touchdown.clone().expect("touched down");
         let err_pct = common::paper_table_row(&sc.name, &r, stall).expect("a prediction");
         let site = sc
             .sites()

@@ -213,7 +213,7 @@ fn a_glide_under_hostile_input_lands_and_nothing_is_built_on_bad_data() {
         r.report
     );
     assert_eq!(r.report.site.as_deref(), Some("strip"));
-    let td = r.report.touchdown.unwrap();
+    let td = r.report.touchdown.clone().unwrap();
     assert!(td.along_m < 150.0 && td.cross_m.abs() < 7.5, "{td:?}");
     // flown all the way by the daemon: never handed back, no reboot
     // believed, no site switch driven by a forged position.

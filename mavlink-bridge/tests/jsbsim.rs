@@ -156,7 +156,7 @@ fn jsbsim_closed_loop_paper_trial1_lands_on_site1() {
                 .collect::<String>()
         );
     }
-    let td = r.report.touchdown.expect("touchdown");
+    let td = r.report.touchdown.clone().expect("touchdown");
     println!(
         "simulated {:.0} s in {wall:.1} s wall: {:.0}x",
         td.t_s,
@@ -194,7 +194,7 @@ fn jsbsim_paper_scenarios_land_within_the_criteria() {
         // plan knows of (the validation issue's note).
         let r = fly_jsbsim_with(&rel, &[], JsbsimTurbulence::Masc);
         let intended = r.intended_site();
-        let Some(td) = r.report.touchdown else {
+        let Some(td) = r.report.touchdown.clone() else {
             failures.push(format!("{}: no touchdown", sc.name));
             continue;
         };
@@ -300,7 +300,7 @@ fn jsbsim_feasibility_truth_on_the_papers_four_sites() {
             landed,
             ..
         } = fly_pinned(scenario, site);
-        let td = r.report.touchdown;
+        let td = r.report.touchdown.clone();
         let (predicted_s, flown_s) = r.landing_times_s();
         println!(
             "{site}: predicted feasible {predicted}, landed {landed} ({:?} {:?} along {:?}); \

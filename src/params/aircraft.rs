@@ -21,6 +21,7 @@ pub struct AircraftProfile {
     pub dynamics: Dynamics,
     pub flare: Flare,
     pub touchdown: TouchdownLimits,
+    pub operating_envelope: OperatingEnvelope,
     #[serde(skip)]
     pub source: PathBuf,
 }
@@ -347,6 +348,18 @@ pub struct TouchdownLimits {
     pub crab_max_deg: f64,
 }
 
+/// The weather this aircraft is meant to be flown in: the campaign judges
+/// cases inside and outside it separately (by the weather alone, whatever
+/// runway the daemon chose).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OperatingEnvelope {
+    /// Steady wind, kt.
+    pub wind_max_kts: f64,
+    /// Turbulence intensity, % (the scenario's `weather.turbulence_pct`).
+    pub turbulence_max_pct: f64,
+}
+
 impl AircraftProfile {
     /// Loads and validates a profile.
     ///
@@ -610,6 +623,21 @@ impl AircraftProfile {
         c.range("touchdown.sink_max_mps", t.sink_max_mps, "m/s", 0.1, 10.0);
         c.range("touchdown.bank_max_deg", t.bank_max_deg, "deg", 1.0, 45.0);
         c.range("touchdown.crab_max_deg", t.crab_max_deg, "deg", 1.0, 90.0);
+        let o = &self.operating_envelope;
+        c.range(
+            "operating_envelope.wind_max_kts",
+            o.wind_max_kts,
+            "kt",
+            0.0,
+            100.0,
+        );
+        c.range(
+            "operating_envelope.turbulence_max_pct",
+            o.turbulence_max_pct,
+            "%",
+            0.0,
+            100.0,
+        );
         c.range(
             "touchdown.pitch_min_deg",
             t.pitch_min_deg,

@@ -128,11 +128,12 @@ fn main() -> ExitCode {
     };
     match campaign::run(&args) {
         Ok(results) => {
-            let ok = results.iter().filter(|c| c.success).count();
+            let safe = results.iter().filter(|c| c.safe).count();
+            let precise = results.iter().filter(|c| c.precise).count();
             println!(
-                "{ok}/{} successful; summary: {}",
-                results.len(),
-                a.out.join("summary.md").display()
+                "{safe}/{n} safe, {precise}/{n} precise; summary: {}",
+                a.out.join("summary.md").display(),
+                n = results.len(),
             );
             ExitCode::SUCCESS
         }

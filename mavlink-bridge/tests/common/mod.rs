@@ -40,7 +40,7 @@ pub const PAPER_TABLE_HEADER: &str = "scenario | site | along m | cross m | head
 /// One flight's row of that table; returns the landing-time prediction
 /// error, %.
 pub fn paper_table_row(name: &str, r: &LoopRun, stall_mps: f64) -> Option<f64> {
-    let td = r.report.touchdown?;
+    let td = r.report.touchdown.as_ref()?;
     let (Some(predicted_s), Some(flown_s)) = r.landing_times_s() else {
         return None;
     };
