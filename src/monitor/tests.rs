@@ -331,6 +331,36 @@ fn without_rpm_acceleration_alone_declares_with_longer_persistence() {
 }
 
 #[test]
+fn without_rpm_a_tecs_throttle_dip_just_before_the_failure_does_not_delay_it() {
+    // Given rough air: TECS pulls the throttle from 0.85 to 0.65 in the
+    // second before the engine stops (seed 3, case 62), then opens it fully,
+    let story = Story {
+        throttle: &|t| {
+            if t < FAIL_AT - 1.0 {
+                0.85
+            } else if t < FAIL_AT + 0.3 {
+                0.65
+            } else {
+                1.0
+            }
+        },
+        thrust_frac: &|t| if t < FAIL_AT { 1.0 } else { 0.0 },
+        rpm_sensor: &|_, _| None,
+        ..Story::default()
+    };
+    // then the acceleration alone still declares within 3 s (it took 6 s
+    // more while a throttle dip held the acceleration off for 6 s),
+    let latency = fly(&story).0.expect("declared") - FAIL_AT;
+    assert!(latency <= 3.0, "latency {latency} s");
+    // and the same dip with the engine healthy raises nothing.
+    let healthy = Story {
+        thrust_frac: &|_| 1.0,
+        ..story
+    };
+    assert_eq!(fly(&healthy).1, vec![]);
+}
+
+#[test]
 fn never_while_disarmed_or_low() {
     let story = Story {
         thrust_frac: &|t| if t < FAIL_AT { 1.0 } else { 0.0 },
