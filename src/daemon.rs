@@ -563,6 +563,22 @@ impl Session {
                     json!({ "jump_m": jump_m, "believed": believed }),
                 );
             }
+            TelemetryEvent::ThrottleServoMismatch { channel, mismatch } => {
+                tracing::warn!(
+                    channel,
+                    throttle_moved = mismatch.hud_range_frac,
+                    servo_moved = mismatch.servo_range_frac,
+                    "the throttle servo does not follow the throttle: using VFR_HUD.throttle; set telemetry.throttle_servo_channel to the throttle's output (0 reads VFR_HUD.throttle)"
+                );
+                self.emit(
+                    "throttle_servo_mismatch",
+                    json!({
+                        "channel": channel,
+                        "throttle_moved_frac": mismatch.hud_range_frac,
+                        "servo_moved_frac": mismatch.servo_range_frac,
+                    }),
+                );
+            }
         }
     }
 

@@ -69,3 +69,35 @@ fn the_no_failure_campaigns_px4_descent_false_alarm_stays_fixed() {
     // then flown again behind the PX4 face it raises no failure.
     assert_quiet(&r, "px4 descents");
 }
+
+#[test]
+fn behind_px4_a_throttle_servo_that_is_not_the_throttle_is_found_and_ignored() {
+    // Given the daemon told to read the throttle from servo 3 (ArduPlane's
+    // output; PX4 holds it at 1500 µs whatever the lever) — the setting
+    // that gave 538 false failures on seed 21 —
+    let p = DaemonParams::load(&root().join("params/masc.toml"), &[]).unwrap();
+    assert_eq!(p.telemetry.throttle_servo_channel, 3);
+    let backend = Backend::Jsbsim {
+        python: mavlink_bridge::python(None),
+        turbulence: JsbsimTurbulence::Milspec,
+    };
+    // when it watches that campaign flight behind the PX4 face,
+    let (r, run) = fly_file(
+        p,
+        &root().join("params/scenarios/no-failure/px4-descents-seed21-000.toml"),
+        &backend,
+        FaceKind::Px4,
+        false,
+    )
+    .expect("JSBSim helper");
+    // then it finds the servo standing still while the throttle moves, says
+    // so once, reads VFR_HUD.throttle instead, and raises no failure.
+    let found: Vec<_> = run
+        .events
+        .iter()
+        .filter(|e| e.event == "throttle_servo_mismatch")
+        .collect();
+    assert_eq!(found.len(), 1, "{found:?}");
+    assert_eq!(found[0].detail["channel"], 3);
+    assert_quiet(&r, "px4, servo 3 configured");
+}

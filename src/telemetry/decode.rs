@@ -69,6 +69,12 @@ pub enum TelemetryEvent {
         jump_m: f64,
         believed: bool,
     },
+    /// The configured throttle servo stood still while VFR_HUD.throttle moved
+    /// (see [`super::throttle_check`]): VFR_HUD.throttle is used from now on.
+    ThrottleServoMismatch {
+        channel: u8,
+        mismatch: super::throttle_check::Mismatch,
+    },
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -110,6 +116,7 @@ pub struct TelemetryDecoder {
     throttle_channel: u8,
     throttle_pwm_min_us: f64,
     throttle_pwm_max_us: f64,
+    throttle_check: super::throttle_check::ThrottleCheck,
     stats: TelemetryStats,
     events: Vec<TelemetryEvent>,
 }
@@ -151,6 +158,7 @@ impl TelemetryDecoder {
             throttle_channel: t.throttle_servo_channel,
             throttle_pwm_min_us: t.throttle_pwm_min_us,
             throttle_pwm_max_us: t.throttle_pwm_max_us,
+            throttle_check: super::throttle_check::ThrottleCheck::default(),
             stats: TelemetryStats::default(),
             events: Vec::new(),
         };
@@ -408,11 +416,21 @@ impl TelemetryDecoder {
                     frac: f64::from(h.throttle) / 100.0,
                     source: ThrottleSource::VfrHud,
                 };
-                // The servo output, when configured, is the more direct measure.
-                let servo_fresh = self.state.throttle.as_ref().is_some_and(|old| {
-                    old.value.source == ThrottleSource::ServoOutput
-                        && t - old.t_s <= self.stale_after_s
-                });
+                if self.throttle_channel > 0 {
+                    if let Some(mismatch) = self.throttle_check.on_hud(t, throttle.frac) {
+                        self.events.push(TelemetryEvent::ThrottleServoMismatch {
+                            channel: self.throttle_channel,
+                            mismatch,
+                        });
+                    }
+                }
+                // The servo output, when configured (and not found to stand
+                // still while the throttle moves), is the more direct measure.
+                let servo_fresh = self.throttle_check.servo_disowned().is_none()
+                    && self.state.throttle.as_ref().is_some_and(|old| {
+                        old.value.source == ThrottleSource::ServoOutput
+                            && t - old.t_s <= self.stale_after_s
+                    });
                 if !servo_fresh {
                     self.state.throttle = Some(Stamped {
                         value: throttle,
@@ -500,13 +518,21 @@ impl TelemetryDecoder {
                         let frac = ((us - self.throttle_pwm_min_us)
                             / (self.throttle_pwm_max_us - self.throttle_pwm_min_us))
                             .clamp(0.0, 1.0);
-                        self.state.throttle = Some(Stamped {
-                            value: Throttle {
-                                frac,
-                                source: ThrottleSource::ServoOutput,
-                            },
-                            t_s: t,
-                        });
+                        if let Some(mismatch) = self.throttle_check.on_servo(t, frac) {
+                            self.events.push(TelemetryEvent::ThrottleServoMismatch {
+                                channel: self.throttle_channel,
+                                mismatch,
+                            });
+                        }
+                        if self.throttle_check.servo_disowned().is_none() {
+                            self.state.throttle = Some(Stamped {
+                                value: Throttle {
+                                    frac,
+                                    source: ThrottleSource::ServoOutput,
+                                },
+                                t_s: t,
+                            });
+                        }
                     }
                 }
                 Ok(true)
