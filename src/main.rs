@@ -451,6 +451,9 @@ fn plan_json(plan: &masc::planner::Plan) -> serde_json::Value {
                 "arrival_margin_m": e.arrival_margin_m,
                 "reason": e.reason,
                 "wind_success_frac": e.wind_success_frac,
+                "tailwind_kts": e.tailwind_kts,
+                "crosswind_kts": e.crosswind_kts,
+                "within_wind_limits": e.within_wind_limits,
                 "touchdown": e.touchdown,
                 "phase_durations_s": phase_durations_json(&e.flight),
                 "compute_time_s": e.compute_time_s,
@@ -482,14 +485,21 @@ fn print_plan(scenario: &Scenario, start: &masc::model::GliderState, plan: &masc
     // The seconds in the cruise, the spiral and the approach with flare say
     // why one site lands sooner than another.
     println!(
-        "{:<16} {:>8} {:>10} {:>22} {:>10} {:>9} {:>9}  reason",
-        "site", "feasible", "landing_s", "cruise/loiter/approach", "margin_m", "winds_ok", "cpu_ms"
+        "{:<16} {:>8} {:>10} {:>22} {:>10} {:>9} {:>10} {:>9}  reason",
+        "site",
+        "feasible",
+        "landing_s",
+        "cruise/loiter/approach",
+        "margin_m",
+        "winds_ok",
+        "tail/x_kt",
+        "cpu_ms"
     );
     for e in &plan.evaluations {
         let num = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.0}"));
         let [cruise, loiter, approach, flare] = e.flight.phase_durations_s();
         println!(
-            "{:<16} {:>8} {:>10} {:>22} {:>10} {:>9} {:>9.2}  {}",
+            "{:<16} {:>8} {:>10} {:>22} {:>10} {:>9} {:>10} {:>9.2}  {}",
             e.site,
             if e.feasible { "yes" } else { "no" },
             num(e.landing_time_s),
@@ -497,6 +507,12 @@ fn print_plan(scenario: &Scenario, start: &masc::model::GliderState, plan: &masc
             num(e.arrival_margin_m),
             e.wind_success_frac
                 .map_or("-".to_string(), |f| format!("{:.0}%", 100.0 * f)),
+            format!(
+                "{:+.0}/{:.0}{}",
+                e.tailwind_kts,
+                e.crosswind_kts,
+                if e.within_wind_limits { "" } else { "!" }
+            ),
             e.compute_time_s * 1e3,
             e.reason.as_deref().unwrap_or(""),
         );

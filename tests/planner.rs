@@ -586,3 +586,39 @@ fn a_wind_sample_that_stops_early_is_counted_as_its_whole_flight() {
         "{refused_by_margin} refused by their margin"
     );
 }
+
+#[test]
+fn the_ranking_weighs_the_runway_wind_as_a_pilot_does() {
+    // Given the strip landable both ways in 15 kt along it (site1 lands
+    // with it behind, the reverse into it), both feasible,
+    let both = tailwind_case(true);
+    let (setup, _) = setup_for(&both);
+    let (_, plan) = masc::sim::plan_scenario(&setup, &both);
+    let mut e = plan.evaluations.clone();
+    assert!(e.iter().all(|e| e.feasible), "{e:?}");
+    assert!((e[0].tailwind_kts - 15.0).abs() < 0.5 && (e[1].tailwind_kts + 15.0).abs() < 0.5);
+    assert!(!e[0].within_wind_limits && e[1].within_wind_limits);
+    let rank = |e: &[masc::planner::SiteEvaluation]| {
+        masc::planner::rank(&setup, e, &[], |_| true).map(|i| e[i].site.clone())
+    };
+    // when the downwind direction lands 60 s sooner, it is still into the wind;
+    e[0].landing_time_s = Some(600.0);
+    e[1].landing_time_s = Some(660.0);
+    assert_eq!(rank(&e).as_deref(), Some("site1 (reverse)"));
+    // a runway beyond the crosswind limit loses to one within it, however
+    // much sooner it lands;
+    e[0].tailwind_kts = 0.0;
+    e[0].crosswind_kts = 20.0;
+    e[0].within_wind_limits = false;
+    e[1].tailwind_kts = 0.0;
+    e[1].crosswind_kts = 5.0;
+    e[1].within_wind_limits = true;
+    e[0].landing_time_s = Some(300.0);
+    assert_eq!(rank(&e).as_deref(), Some("site1 (reverse)"));
+    // and when no feasible runway is within the limits, the best beyond
+    // them is still taken (a landing beats none).
+    e[1].within_wind_limits = false;
+    assert_eq!(rank(&e).as_deref(), Some("site1"));
+    e[0].feasible = false;
+    assert_eq!(rank(&e).as_deref(), Some("site1 (reverse)"));
+}

@@ -117,6 +117,9 @@ pub struct CaseResult {
     pub inside_envelope: bool,
     /// Some site was feasible at the failure.
     pub any_feasible: bool,
+    /// Some site was feasible and within the profile's wind limits at the
+    /// failure (as the planner saw the wind).
+    pub feasible_within_wind_limits: bool,
     /// The site chosen at the failure was predicted feasible.
     pub chosen_feasible: bool,
     pub intended: Option<String>,
@@ -320,6 +323,12 @@ fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
             .as_array()
             .is_some_and(|a| a.iter().any(|s| s["feasible"] == true))
     });
+    let feasible_within_wind_limits = sel.is_some_and(|e| {
+        e.detail["sites"].as_array().is_some_and(|a| {
+            a.iter()
+                .any(|s| s["feasible"] == true && s["within_wind_limits"] == true)
+        })
+    });
     let intended = run.intended_site();
     let failure_vehicle_s = crate::BOOT_OFFSET_S + scenario.failure_at_s().unwrap_or(0.0);
     let detection_s = run
@@ -373,6 +382,7 @@ fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
         wind_kts: scenario.weather.wind_speed_kts,
         inside_envelope: judge::inside_envelope(&envelope, &scenario.weather),
         any_feasible,
+        feasible_within_wind_limits,
         chosen_feasible,
         intended,
         outcome: run.report.outcome,
@@ -788,6 +798,31 @@ fn summary(args: &CampaignArgs, r: &[CaseResult], wall_s: f64) -> String {
         quantile(det, 1.0)
     );
     let _ = writeln!(s, "Plots: `touchdowns.svg` (along/across the runway), `prediction.svg` (error distribution).\n");
+    let tail_max = DaemonParams::load(&args.params, &face_overrides(args.face))
+        .ok()
+        .and_then(|p| AircraftProfile::load(&p.aircraft_path()).ok())
+        .map(|p| p.touchdown.tailwind_max_kts);
+    if let Some(limit) = tail_max {
+        let downwind: Vec<String> = r
+            .iter()
+            .filter(|c| {
+                c.site.is_some()
+                    && c.feasible_within_wind_limits
+                    && c.ground_tailwind_kts.is_some_and(|t| t > limit)
+            })
+            .map(|c| c.index.to_string())
+            .collect();
+        let _ = writeln!(
+            s,
+            "**Landed with a ground tailwind above the profile's {limit} kt** while a site within the wind limits was feasible: {} cases{}.\n",
+            downwind.len(),
+            if downwind.is_empty() {
+                String::new()
+            } else {
+                format!(" ({})", downwind.join(", "))
+            }
+        );
+    }
     let _ = writeln!(s, "## By weather\n\nCases feasible at the failure; the ground wind is the steady wind turned by the shear, at the runway landed on (else the one intended).\n");
     s.push_str(&by_weather(&reachable));
     let _ = writeln!(s, "**Touchdown height error** (the miss along the intended runway from its aimed point, divided by the glide ratio: the height the aircraft had too much (+) or too little; touchdowns on that runway's axis only):\n");

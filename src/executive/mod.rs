@@ -486,7 +486,7 @@ impl Executive {
             .plan
             .evaluations
             .iter()
-            .map(|e| json!({ "site": e.site, "feasible": e.feasible, "landing_time_s": e.landing_time_s, "arrival_margin_m": e.arrival_margin_m, "reason": e.reason, "wind_success_frac": e.wind_success_frac }))
+            .map(|e| json!({ "site": e.site, "feasible": e.feasible, "landing_time_s": e.landing_time_s, "arrival_margin_m": e.arrival_margin_m, "reason": e.reason, "wind_success_frac": e.wind_success_frac, "tailwind_kts": e.tailwind_kts, "crosswind_kts": e.crosswind_kts, "within_wind_limits": e.within_wind_limits }))
             .collect();
         match self.stage {
             Stage::Planning => {

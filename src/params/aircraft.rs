@@ -346,6 +346,11 @@ pub struct TouchdownLimits {
     /// Largest crab (nose against the runway) at contact: the planner calls a
     /// runway whose crosswind needs more infeasible.
     pub crab_max_deg: f64,
+    /// Maximum demonstrated crosswind, kt: a runway with more at ground
+    /// level is taken only when no feasible runway is within the limits.
+    pub crosswind_max_kts: f64,
+    /// Largest tailwind for a landing, kt (the same rule).
+    pub tailwind_max_kts: f64,
 }
 
 /// The weather this aircraft is meant to be flown in: the campaign judges
@@ -623,6 +628,20 @@ impl AircraftProfile {
         c.range("touchdown.sink_max_mps", t.sink_max_mps, "m/s", 0.1, 10.0);
         c.range("touchdown.bank_max_deg", t.bank_max_deg, "deg", 1.0, 45.0);
         c.range("touchdown.crab_max_deg", t.crab_max_deg, "deg", 1.0, 90.0);
+        c.range(
+            "touchdown.crosswind_max_kts",
+            t.crosswind_max_kts,
+            "kt",
+            0.0,
+            60.0,
+        );
+        c.range(
+            "touchdown.tailwind_max_kts",
+            t.tailwind_max_kts,
+            "kt",
+            0.0,
+            60.0,
+        );
         let o = &self.operating_envelope;
         c.range(
             "operating_envelope.wind_max_kts",

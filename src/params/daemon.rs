@@ -151,6 +151,11 @@ pub struct PlannerParams {
     pub selection: SiteSelection,
     pub wind_samples: u32,
     pub min_wind_success_frac: f64,
+    /// Ranking: seconds of landing time one knot of ground-level tailwind
+    /// at the runway costs (a knot of headwind earns as much).
+    pub tailwind_weight_s_per_kt: f64,
+    /// Ranking: seconds one knot of crosswind costs.
+    pub crosswind_weight_s_per_kt: f64,
 }
 
 /// The executive: when and how the daemon takes and gives back control.
@@ -605,6 +610,20 @@ impl DaemonParams {
             "",
             0.0,
             1.0,
+        );
+        c.range(
+            "planner.tailwind_weight_s_per_kt",
+            p.tailwind_weight_s_per_kt,
+            "s/kt",
+            0.0,
+            300.0,
+        );
+        c.range(
+            "planner.crosswind_weight_s_per_kt",
+            p.crosswind_weight_s_per_kt,
+            "s/kt",
+            0.0,
+            300.0,
         );
 
         let x = &self.executive;

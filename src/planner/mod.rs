@@ -609,6 +609,14 @@ pub struct SiteEvaluation {
     /// The downwind trim the fast-time flight was flown with (see
     /// [`trimmed_flight`]); the glide flown online takes it over.
     pub downwind_trim_m: f64,
+    /// The wind estimate along the landing direction at the runway, kt:
+    /// positive a tailwind, negative a headwind.
+    pub tailwind_kts: f64,
+    /// The wind estimate across the runway, kt (unsigned).
+    pub crosswind_kts: f64,
+    /// Both within the profile's `touchdown.tailwind_max_kts` and
+    /// `crosswind_max_kts`.
+    pub within_wind_limits: bool,
     pub compute_time_s: f64,
     #[serde(skip)]
     pub flight: Flight,
@@ -823,7 +831,13 @@ pub fn evaluate_from(
         }),
         (v, _) => v,
     };
+    let (tailwind_kts, crosswind_kts) = runway_wind_kts(wind, c.runway.heading_rad);
+    let rule = &setup.runway_wind;
     SiteEvaluation {
+        tailwind_kts,
+        crosswind_kts,
+        within_wind_limits: tailwind_kts <= rule.tailwind_max_kts
+            && crosswind_kts <= rule.crosswind_max_kts,
         site: c.name.clone(),
         feasible: verdict.is_none(),
         reason: verdict.as_ref().map(ToString::to_string),
@@ -929,27 +943,58 @@ pub fn plan_continuing(
     }
 }
 
+/// The wind `wind_ne_mps` (where the air goes, m/s) along and across a
+/// runway landed towards `heading_rad`, kt: (tailwind, crosswind), the
+/// tailwind negative for a headwind, the crosswind unsigned.
+#[must_use]
+pub fn runway_wind_kts(wind_ne_mps: [f64; 2], heading_rad: f64) -> (f64, f64) {
+    let (s, c) = heading_rad.sin_cos();
+    let along = wind_ne_mps[0] * c + wind_ne_mps[1] * s;
+    let across = -wind_ne_mps[0] * s + wind_ne_mps[1] * c;
+    (
+        along / crate::units::KTS_TO_MPS,
+        across.abs() / crate::units::KTS_TO_MPS,
+    )
+}
+
 /// The best feasible site among those `allowed`, by the setup's selection
-/// rule (shortest landing time plus the site's cost, or largest margin).
+/// rule (shortest landing time plus the site's cost, or largest margin),
+/// with the runway's wind weighed as a pilot weighs it: every knot of
+/// tailwind and of crosswind costs `runway_wind`'s seconds (a headwind earns
+/// them), and a runway beyond the wind limits only competes when no feasible
+/// allowed runway is within them.
 pub fn rank(
     setup: &Setup,
     evaluations: &[SiteEvaluation],
     candidates: &[Candidate],
     allowed: impl Fn(usize) -> bool,
 ) -> Option<usize> {
+    let rule = &setup.runway_wind;
     let score = |i: usize| -> f64 {
         let e = &evaluations[i];
         let cost_s = candidates.get(i).map_or(0.0, |c| c.cost_s);
+        let wind_s = rule.tailwind_weight_s_per_kt * e.tailwind_kts
+            + rule.crosswind_weight_s_per_kt * e.crosswind_kts;
         match setup.selection {
-            SiteSelection::ShortestTime => e.landing_time_s.unwrap_or(f64::INFINITY) + cost_s,
+            SiteSelection::ShortestTime => {
+                e.landing_time_s.unwrap_or(f64::INFINITY) + cost_s + wind_s
+            }
             // Larger margin first; the cost turns seconds into metres at the glide's sink rate.
             SiteSelection::LargestMargin => {
-                -e.arrival_margin_m.unwrap_or(f64::NEG_INFINITY) + cost_s * 4.0
+                -e.arrival_margin_m.unwrap_or(f64::NEG_INFINITY) + (cost_s + wind_s) * 4.0
             }
         }
     };
-    (0..evaluations.len())
+    let feasible: Vec<usize> = (0..evaluations.len())
         .filter(|&i| evaluations[i].feasible && allowed(i))
+        .collect();
+    let within: Vec<usize> = feasible
+        .iter()
+        .copied()
+        .filter(|&i| evaluations[i].within_wind_limits)
+        .collect();
+    let pool = if within.is_empty() { feasible } else { within };
+    pool.into_iter()
         .min_by(|&a, &b| score(a).total_cmp(&score(b)))
 }
 

@@ -39,6 +39,19 @@ pub struct Setup {
     pub min_wind_success_frac: f64,
     /// Largest crab at touchdown (the profile's), rad.
     pub crab_max_rad: f64,
+    /// How the ground-level wind at a runway weighs in the ranking.
+    pub runway_wind: RunwayWindRule,
+}
+
+/// The wind at a runway as a pilot weighs it: limits (a runway beyond one is
+/// taken only when no feasible runway is within them) and the seconds of
+/// landing time a knot of tail- or crosswind costs in the ranking.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunwayWindRule {
+    pub crosswind_max_kts: f64,
+    pub tailwind_max_kts: f64,
+    pub tailwind_weight_s_per_kt: f64,
+    pub crosswind_weight_s_per_kt: f64,
 }
 
 impl Setup {
@@ -100,6 +113,12 @@ impl Setup {
             min_airspeed_frac_of_stall: MIN_AIRSPEED_OVER_STALL,
             min_wind_success_frac: p.planner.min_wind_success_frac,
             crab_max_rad: profile.touchdown.crab_max_deg.to_radians(),
+            runway_wind: RunwayWindRule {
+                crosswind_max_kts: profile.touchdown.crosswind_max_kts,
+                tailwind_max_kts: profile.touchdown.tailwind_max_kts,
+                tailwind_weight_s_per_kt: p.planner.tailwind_weight_s_per_kt,
+                crosswind_weight_s_per_kt: p.planner.crosswind_weight_s_per_kt,
+            },
         }
     }
 
