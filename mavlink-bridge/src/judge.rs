@@ -19,7 +19,6 @@ use masc::guidance::Runway;
 use masc::params::aircraft::OperatingEnvelope;
 use masc::params::scenario::Weather;
 use masc::report::{Outcome, RunReport};
-use masc::units::KTS_TO_MPS;
 
 /// Safe: the largest sink rate at contact, m/s.
 pub const SAFE_SINK_MAX_MPS: f64 = 2.5;
@@ -73,12 +72,7 @@ pub fn safe(report: &RunReport, stall_mps: f64) -> Verdict {
         (None, Some(_)) => why.push("off the runways".to_string()),
         (_, None) => why.push(format!("{:?}", report.outcome)),
     }
-    if report.min_airspeed_mps < STALL_MARGIN * stall_mps {
-        why.push(format!("airspeed {:.1} m/s", report.min_airspeed_mps));
-    }
-    if report.max_bank_deg > SAFE_BANK_MAX_DEG {
-        why.push(format!("bank {:.1}°", report.max_bank_deg));
-    }
+    flown_within(report, stall_mps, SAFE_BANK_MAX_DEG, &mut why);
     Verdict::from(why)
 }
 
@@ -115,13 +109,19 @@ pub fn precise(
             why.push(format!("sink {:.2} m/s", td.sink_mps));
         }
     }
+    flown_within(report, stall_mps, PRECISE_BANK_MAX_DEG, &mut why);
+    Verdict::from(why)
+}
+
+/// The limits both verdicts put on the whole glide: the airspeed floor and
+/// a largest bank.
+fn flown_within(report: &RunReport, stall_mps: f64, bank_max_deg: f64, why: &mut Vec<String>) {
     if report.min_airspeed_mps < STALL_MARGIN * stall_mps {
         why.push(format!("airspeed {:.1} m/s", report.min_airspeed_mps));
     }
-    if report.max_bank_deg > PRECISE_BANK_MAX_DEG {
+    if report.max_bank_deg > bank_max_deg {
         why.push(format!("bank {:.1}°", report.max_bank_deg));
     }
-    Verdict::from(why)
 }
 
 /// Whether the weather is inside the operating envelope.
@@ -130,17 +130,8 @@ pub fn inside_envelope(env: &OperatingEnvelope, w: &Weather) -> bool {
     w.wind_speed_kts <= env.wind_max_kts && w.turbulence_pct <= env.turbulence_max_pct
 }
 
-/// The wind along and across a runway, kt: (tailwind, crosswind), the
-/// tailwind negative for a headwind, the crosswind unsigned. `wind_ne_mps`
-/// is the air's velocity (where it blows to), `runway_heading_rad` the
-/// landing direction.
-#[must_use]
-pub fn runway_wind_kts(wind_ne_mps: [f64; 2], runway_heading_rad: f64) -> (f64, f64) {
-    let (s, c) = runway_heading_rad.sin_cos();
-    let along = wind_ne_mps[0] * c + wind_ne_mps[1] * s;
-    let across = -wind_ne_mps[0] * s + wind_ne_mps[1] * c;
-    (along / KTS_TO_MPS, across.abs() / KTS_TO_MPS)
-}
+/// The wind along and across a runway, kt: the planner's own rule.
+pub use masc::planner::runway_wind_kts;
 
 /// The touchdown's miss along the runway expressed as height, m: how much
 /// higher (positive) or lower the aircraft was than the height that would
@@ -155,6 +146,7 @@ pub fn touchdown_height_error_m(along_m: f64, aim_m: f64, glide_ratio: f64) -> f
 mod tests {
     use super::*;
     use masc::report::TouchdownReport;
+    use masc::units::KTS_TO_MPS;
 
     fn report(site: Option<&str>, sink: f64, bank: f64, along: f64) -> RunReport {
         RunReport {

@@ -118,10 +118,7 @@ fn fake_xplane(sock: UdpSocket, state: Vec<f32>) -> std::thread::JoinHandle<Seen
 
 #[test]
 fn the_plant_subscribes_decodes_the_state_and_writes_controls_failure_and_wind() {
-    let sc = Scenario::load(&root().join("params/scenarios/paper-t1-trial1.toml")).unwrap();
-    let profile = AircraftProfile::load(&root().join("params/aircraft/cessna172.toml")).unwrap();
-    let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
-    let addr = sock.local_addr().unwrap();
+    let (sc, profile, sock, addr) = t1_and_a_socket();
     // 1 km north of the origin, 3000 m up, banked 10° right, heading 90°.
     let lat = 40.70 + 1000.0 / 111_000.0;
     let state = vec![
@@ -265,6 +262,15 @@ fn fake_xplane_that_comes_and_goes(
     })
 }
 
+/// The paper's first scenario, its aircraft, and the fake X-Plane's socket.
+fn t1_and_a_socket() -> (Scenario, AircraftProfile, UdpSocket, std::net::SocketAddr) {
+    let sc = Scenario::load(&root().join("params/scenarios/paper-t1-trial1.toml")).unwrap();
+    let profile = AircraftProfile::load(&root().join("params/aircraft/cessna172.toml")).unwrap();
+    let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
+    let addr = sock.local_addr().unwrap();
+    (sc, profile, sock, addr)
+}
+
 fn level_state() -> Vec<f32> {
     vec![
         40.70, -74.0, 3000.0, 40.0, 0.0, 0.0, 0.0, 2.0, 90.0, 0.0, 0.0, 0.0, 97.0, 52.0, 2300.0,
@@ -276,10 +282,7 @@ fn level_state() -> Vec<f32> {
 fn x_plane_started_late_and_restarted_mid_flight_is_heard_again_with_overrides_and_failure() {
     // Given X-Plane starts 1.5 s after the bridge, and restarts 2 s later
     // (down 1.2 s), after the engine has failed.
-    let sc = Scenario::load(&root().join("params/scenarios/paper-t1-trial1.toml")).unwrap();
-    let profile = AircraftProfile::load(&root().join("params/aircraft/cessna172.toml")).unwrap();
-    let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
-    let addr = sock.local_addr().unwrap();
+    let (sc, profile, sock, addr) = t1_and_a_socket();
     let fake = fake_xplane_that_comes_and_goes(
         sock,
         level_state(),
@@ -356,10 +359,7 @@ fn x_plane_started_late_and_restarted_mid_flight_is_heard_again_with_overrides_a
 fn while_x_plane_is_silent_the_face_sends_only_its_heartbeat_and_says_why() {
     use mavlink::dialects::ardupilotmega::MavMessage;
     use mavlink_bridge::world::{Bridge, BridgeOptions};
-    let sc = Scenario::load(&root().join("params/scenarios/paper-t1-trial1.toml")).unwrap();
-    let profile = AircraftProfile::load(&root().join("params/aircraft/cessna172.toml")).unwrap();
-    let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
-    let addr = sock.local_addr().unwrap();
+    let (sc, profile, sock, addr) = t1_and_a_socket();
     // Up at once, restarts at 1.5 s for 2.5 s.
     let fake = fake_xplane_that_comes_and_goes(
         sock,
