@@ -605,6 +605,17 @@ fn the_ranking_weighs_the_runway_wind_as_a_pilot_does() {
     e[0].landing_time_s = Some(600.0);
     e[1].landing_time_s = Some(660.0);
     assert_eq!(rank(&e).as_deref(), Some("site1 (reverse)"));
+    // within the limits both ways (8 kt along), the weights alone decide:
+    // 8 kt of headwind against 8 of tailwind outweighs 60 s,
+    e[0].tailwind_kts = 8.0;
+    e[1].tailwind_kts = -8.0;
+    e[0].within_wind_limits = true;
+    e[1].within_wind_limits = true;
+    assert_eq!(rank(&e).as_deref(), Some("site1 (reverse)"));
+    // but not 300 s (8 s/kt × 16 kt = 128 s);
+    e[1].landing_time_s = Some(900.0);
+    assert_eq!(rank(&e).as_deref(), Some("site1"));
+    e[1].landing_time_s = Some(660.0);
     // a runway beyond the crosswind limit loses to one within it, however
     // much sooner it lands;
     e[0].tailwind_kts = 0.0;

@@ -131,7 +131,8 @@ pub struct CaseResult {
     pub sink_mps: Option<f64>,
     pub touchdown_bank_deg: Option<f64>,
     /// The miss along the intended runway as height, m (see
-    /// [`judge::touchdown_height_error_m`]); `None` off that runway's axis.
+    /// [`judge::touchdown_height_error_m`]); `None` further than
+    /// [`HEIGHT_ERROR_AXIS_M`] from that runway's centreline.
     pub touchdown_height_error_m: Option<f64>,
     /// The ground-level wind (shear included) at the runway landed on, else
     /// the one intended, kt: tailwind (negative: headwind) and crosswind.
@@ -201,6 +202,10 @@ pub const EVENTS_DIR: &str = "events";
 pub const LOGS_DIR: &str = "logs";
 /// The flight logs' period, s.
 pub const LOG_PERIOD_S: f64 = 0.1;
+/// A touchdown's miss along the intended runway counts as a height error
+/// only this close to its centreline, m (short, long, or on it): further
+/// off, the nearest threshold's "along" says nothing about the energy.
+pub const HEIGHT_ERROR_AXIS_M: f64 = 150.0;
 
 /// Parameter overrides the daemon needs behind `face`: PX4 puts the
 /// throttle on another output than ArduPlane's SERVO3, so behind PX4 the
@@ -369,9 +374,15 @@ fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
         .map(|r| judge::runway_wind_kts(ground_wind, r.heading_rad))
         .unzip();
     let height_error_m = match (&td, intended_runway) {
-        (Some(t), Some(r)) if Some(&t.runway) == intended.as_ref() => Some(
-            judge::touchdown_height_error_m(t.along_m, touchdown_frac * r.length_m, glide_ratio),
-        ),
+        (Some(t), Some(r))
+            if Some(&t.runway) == intended.as_ref() && t.cross_m.abs() <= HEIGHT_ERROR_AXIS_M =>
+        {
+            Some(judge::touchdown_height_error_m(
+                t.along_m,
+                touchdown_frac * r.length_m,
+                glide_ratio,
+            ))
+        }
         _ => None,
     };
     Ok(CaseResult {
@@ -806,7 +817,7 @@ fn summary(args: &CampaignArgs, r: &[CaseResult], wall_s: f64) -> String {
         let downwind: Vec<String> = r
             .iter()
             .filter(|c| {
-                c.site.is_some()
+                c.outcome == Outcome::Landed
                     && c.feasible_within_wind_limits
                     && c.ground_tailwind_kts.is_some_and(|t| t > limit)
             })
@@ -825,7 +836,7 @@ fn summary(args: &CampaignArgs, r: &[CaseResult], wall_s: f64) -> String {
     }
     let _ = writeln!(s, "## By weather\n\nCases feasible at the failure; the ground wind is the steady wind turned by the shear, at the runway landed on (else the one intended).\n");
     s.push_str(&by_weather(&reachable));
-    let _ = writeln!(s, "**Touchdown height error** (the miss along the intended runway from its aimed point, divided by the glide ratio: the height the aircraft had too much (+) or too little; touchdowns on that runway's axis only):\n");
+    let _ = writeln!(s, "**Touchdown height error** (the miss along the intended runway from its aimed point, divided by the glide ratio: the height the aircraft had too much (+) or too little; touchdowns within 150 m of that runway's centreline, on it or short or long of it):\n");
     s.push_str(&height_error_by_turbulence(&reachable));
     let _ = writeln!(
         s,

@@ -3,7 +3,8 @@
 //!
 //! - **Safe**: the aircraft is on a runway surface, either way along it,
 //!   without damage: contact inside a runway rectangle (any runway, not
-//!   only the one intended), sink ≤ 2.5 m/s and bank ≤ 10° at contact,
+//!   only the one intended) that the profile's airframe survives (the
+//!   bridge's "landed"), sink ≤ 2.5 m/s and bank ≤ 10° at contact,
 //!   airspeed never below 1.1 × stall after the failure, bank never beyond
 //!   45°. What a pilot calls a landing one walks away from.
 //! - **Precise**: the validation criteria of the paper's scenarios: the
@@ -62,6 +63,11 @@ pub fn safe(report: &RunReport, stall_mps: f64) -> Verdict {
     let mut why = Vec::new();
     match (&report.site, &report.touchdown) {
         (Some(_), Some(td)) => {
+            if report.outcome != Outcome::Landed {
+                // The profile's own limits (its sink, bank or nose-down
+                // pitch at contact) say the airframe broke.
+                why.push(format!("{:?} on the runway", report.outcome));
+            }
             if td.sink_mps > SAFE_SINK_MAX_MPS {
                 why.push(format!("sink {:.2} m/s", td.sink_mps));
             }
@@ -188,7 +194,8 @@ mod tests {
 
     #[test]
     fn a_long_landing_on_another_runway_is_safe_but_not_precise() {
-        let r = report(Some("b"), 1.2, 2.0, 800.0);
+        let mut r = report(Some("b"), 1.2, 2.0, 800.0);
+        r.touchdown.as_mut().unwrap().runway = "b".into();
         assert!(safe(&r, 24.7).holds);
         let p = precise(&r, Some("a"), Some(&runway()), 24.7);
         assert!(!p.holds);
@@ -206,6 +213,9 @@ mod tests {
         let mut slow = report(Some("a"), 1.0, 0.0, 100.0);
         slow.min_airspeed_mps = 27.0;
         assert!(!safe(&slow, 24.7).holds, "27 < 1.1 × 24.7");
+        let mut broken = report(Some("a"), 1.0, 0.0, 100.0);
+        broken.outcome = Outcome::Crashed; // nose first, say
+        assert!(!safe(&broken, 24.7).holds);
     }
 
     #[test]

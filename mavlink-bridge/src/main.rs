@@ -120,6 +120,12 @@ fn main() -> ExitCode {
 
 fn run(args: Args) -> Result<(), String> {
     let scenario = Scenario::load(&args.scenario).map_err(|e| e.to_string())?;
+    if !(0.0..=86_400.0).contains(&args.xplane_wait_s) {
+        return Err(format!(
+            "--xplane-wait-s {}: must be 0–86400 s",
+            args.xplane_wait_s
+        ));
+    }
     if args.sim == Sim::Xplane && args.speedup != 1.0 {
         return Err("--sim xplane runs in real time: --speedup must be 1".into());
     }

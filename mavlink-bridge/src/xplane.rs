@@ -294,6 +294,9 @@ impl Xplane {
             }
             Link::Silent if !quiet && self.seen.iter().all(|s| *s) => {
                 self.link = Link::Answering;
+                // The yaw rate is differenced from the last state: not
+                // across the silence.
+                self.truth.yaw_rad = wrap_pi(self.values[8].to_radians());
                 tracing::info!(addr = %self.addr, silent_for_s = (now - self.silent_since).as_secs_f64(), "X-Plane answers again");
                 // Its first answer may come from a fresh start that forgot
                 // the overrides sent with the subscription: send them again.
@@ -370,9 +373,12 @@ impl Plant for Xplane {
         self.t_s += dt_s;
         self.receive();
         self.watch_link();
-        if self.answering() {
-            self.update_truth(dt_s);
+        if !self.answering() {
+            // Neither judged nor flown on a frozen state: the loops'
+            // integrators would wind up, and X-Plane holds the last controls.
+            return;
         }
+        self.update_truth(dt_s);
         let v = self.values;
         let st = LoopState {
             roll_rad: v[6].to_radians(),

@@ -60,6 +60,11 @@ fn a_seeded_campaign_flies_summarises_and_plots() {
             "case {}: safe off a runway",
             c.index
         );
+        assert!(
+            !c.safe || c.outcome == masc::report::Outcome::Landed,
+            "case {}: safe but the airframe broke",
+            c.index
+        );
         assert_eq!(c.safe, c.why_not_safe.is_none());
         assert_eq!(c.precise, c.why_not_precise.is_none());
     }

@@ -220,12 +220,13 @@ impl Loop {
 
 /// From the daemon's tlog (pymavlink's reader): who it heard, when the
 /// autopilot's HEARTBEAT first showed FBWA after GUIDED, when the daemon's
-/// last attitude target left, and ATTITUDE's arrival times.
+/// last attitude target left, ATTITUDE's arrival times, and how many
+/// STATUSTEXT the daemon sent.
 fn read_tlog(dir: &Path) -> Value {
     let script = r#"
 import glob, json, sys
 from pymavlink import mavutil
-heard, fbwa, guided, last_target, attitude = {}, None, False, None, []
+heard, fbwa, guided, last_target, attitude, sent_text = {}, None, False, None, [], 0
 for f in sorted(glob.glob(sys.argv[1] + '/*.tlog')):
     m = mavutil.mavlink_connection(f)
     while True:
@@ -237,6 +238,8 @@ for f in sorted(glob.glob(sys.argv[1] + '/*.tlog')):
         if src == (1, 191):
             if x.get_type() == 'SET_ATTITUDE_TARGET':
                 last_target = t
+            if x.get_type() == 'STATUSTEXT':
+                sent_text += 1
             continue
         key = '%d/%d' % src
         heard[key] = heard.get(key, 0) + 1
@@ -247,7 +250,7 @@ for f in sorted(glob.glob(sys.argv[1] + '/*.tlog')):
                 fbwa = t
         if x.get_type() == 'ATTITUDE':
             attitude.append(t)
-print(json.dumps({'heard': heard, 'fbwa': fbwa, 'last_target': last_target, 'attitude': attitude}))
+print(json.dumps({'heard': heard, 'fbwa': fbwa, 'last_target': last_target, 'attitude': attitude, 'sent_text': sent_text}))
 "#;
     let out = Command::new(python())
         .args(["-c", script])
@@ -394,5 +397,6 @@ fn mode_fbwa_typed_into_mavproxy_hands_back_within_one_telemetry_period() {
     // its console (they go to the autopilot only).
     let console = log(&dir, "mavproxy.log");
     assert!(console.contains("Mode FBWA"), "{console}");
+    assert!(tlog["sent_text"].as_u64().unwrap() >= 2, "the daemon spoke");
     assert!(!console.contains("MASC"), "{console}");
 }

@@ -107,7 +107,8 @@ pub enum RequestState {
     Accepted,
     /// The autopilot answered with this MAV_RESULT; not retried.
     Refused(u8),
-    /// No ACK after every retry (the rate check may still find it arriving).
+    /// No ACK (or only "temporarily rejected") after every retry; the rate
+    /// check may still find it arriving.
     NoAck,
 }
 
@@ -238,6 +239,11 @@ impl IntervalManager {
                 // Still working on it: keep waiting for the final answer.
                 self.outstanding = Some(i);
                 None
+            }
+            // Busy: asked again, but no more often than the retries allow.
+            MavResult::MAV_RESULT_TEMPORARILY_REJECTED if s.attempt > self.retries => {
+                s.state = RequestState::NoAck;
+                Some(IntervalEvent::NoAck { name })
             }
             MavResult::MAV_RESULT_TEMPORARILY_REJECTED => {
                 s.state = RequestState::Queued;
@@ -618,5 +624,27 @@ mod tests {
         let at = rerequested_at.expect("ATTITUDE re-requested").as_secs_f64();
         assert!((10.0..12.0).contains(&at), "re-requested at {at} s");
         assert!(p.telemetry.rate_check_period_s >= 5.0);
+    }
+
+    #[test]
+    fn a_request_always_temporarily_rejected_is_given_up_after_the_retries() {
+        let p = params();
+        let t0 = Instant::now();
+        let mut m = IntervalManager::new(ardupilot(), &p.link, &p.telemetry, t0);
+        let mut sends = 0;
+        let mut gave_up = false;
+        for _ in 0..50 {
+            match m.poll(t0).0 {
+                Some(msg) if requested_id(&msg).0 == 30 => sends += 1,
+                _ => break,
+            }
+            let ev = m.on_ack(&ack(MavResult::MAV_RESULT_TEMPORARILY_REJECTED));
+            if ev == Some(IntervalEvent::NoAck { name: "ATTITUDE" }) {
+                gave_up = true;
+                break;
+            }
+        }
+        assert!(gave_up, "given up after {sends} sends");
+        assert_eq!(sends, 1 + p.link.command_retries);
     }
 }

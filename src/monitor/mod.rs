@@ -47,8 +47,9 @@ pub const ACCEL_NORMAL_FRAC: f64 = 0.2;
 /// miss at throttle ≥ 0.4 (0.16 m/s²); at 0.5 a measured steady point at
 /// 40 % throttle and 58 m/s read as a failure without RPM.
 pub const ACCEL_MIN_THRUST_FRAC: f64 = 0.75;
-/// A throttle reduction of more than this within [`THROTTLE_WINDOW_S`]
-/// keeps the acceleration from counting for [`THROTTLE_HOLDOFF_S`]: long
+/// While the throttle stands more than this below where it was within the
+/// last [`THROTTLE_WINDOW_S`] (a cut), and for [`THROTTLE_HOLDOFF_S`] after,
+/// the acceleration does not count — at most 2.5 s after a step down: long
 /// enough for a throttle report that lags the IMU (VFR_HUD at 10 Hz, a frame
 /// lost) to catch up, and no longer. After a cut the expectation is taken
 /// at the new throttle at once while the engine's thrust decays with its
