@@ -33,6 +33,10 @@ const HOME_POSITION_RATE_HZ: f64 = 0.5;
 /// (GCS_MAVLINK::handle_request_data_stream) — the daemon's 20 Hz become 4.
 const RATE_WINDOW_ARRIVALS: f64 = 20.0;
 const MIN_RATE_WINDOW_S: f64 = 1.0;
+/// Nothing at all from the autopilot for this long: the link is down (or
+/// the autopilot gone), not a rate wrong — no stream is judged until
+/// messages flow again (the link's own timeout says what happened).
+const LINK_QUIET_S: f64 = 0.5;
 
 /// One message stream to request.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -185,6 +189,9 @@ pub struct IntervalManager {
     check_period: Duration,
     tolerance_frac: f64,
     outstanding: Option<usize>,
+    /// Messages of any kind since the last poll, and when the last poll saw some.
+    arrivals_since_poll: u32,
+    last_arrivals_at: Option<Instant>,
 }
 
 impl IntervalManager {
@@ -211,11 +218,14 @@ impl IntervalManager {
             check_period: Duration::from_secs_f64(t.rate_check_period_s),
             tolerance_frac: t.rate_tolerance_frac,
             outstanding: None,
+            arrivals_since_poll: 0,
+            last_arrivals_at: None,
         }
     }
 
     /// Counts an arrival from the autopilot towards the observed rates.
     pub fn on_message(&mut self, msg_id: u32) {
+        self.arrivals_since_poll = self.arrivals_since_poll.saturating_add(1);
         if let Some(s) = self.streams.iter_mut().find(|s| s.spec.msg_id == msg_id) {
             s.window_count = s.window_count.saturating_add(1);
         }
@@ -279,9 +289,17 @@ impl IntervalManager {
             }
         }
         // Observed-rate windows, each stream its own.
+        if self.arrivals_since_poll > 0 {
+            self.arrivals_since_poll = 0;
+            self.last_arrivals_at = Some(now);
+        }
+        let link_quiet = self.last_arrivals_at.is_none_or(|t| {
+            now.saturating_duration_since(t) > Duration::from_secs_f64(LINK_QUIET_S)
+        });
         for s in &mut self.streams {
-            if matches!(s.state, RequestState::Queued | RequestState::AwaitingAck) {
-                // Judged from the answer on, not from before the request.
+            if link_quiet || matches!(s.state, RequestState::Queued | RequestState::AwaitingAck) {
+                // Judged from the answer on (or from when the link is back),
+                // not from before.
                 s.window_start = now;
                 s.window_count = 0;
                 continue;
@@ -646,5 +664,36 @@ mod tests {
         }
         assert!(gave_up, "given up after {sends} sends");
         assert_eq!(sends, 1 + p.link.command_retries);
+    }
+
+    #[test]
+    fn when_everything_stops_at_once_it_is_the_link_not_a_rate() {
+        // Given every stream accepted and arriving,
+        let p = params();
+        let t0 = Instant::now();
+        let mut m = IntervalManager::new(ardupilot(), &p.link, &p.telemetry, t0);
+        while let (Some(_), _) = m.poll(t0) {
+            m.on_ack(&ack(MavResult::MAV_RESULT_ACCEPTED));
+        }
+        let step = Duration::from_millis(50);
+        let mut t = t0;
+        let mut events = Vec::new();
+        for i in 0..200 {
+            t += step;
+            // when the autopilot goes silent after 5 s (the bridge stopped),
+            if i < 100 {
+                for spec in streams_for(Flavour::ArduPilot, &p.telemetry) {
+                    m.on_message(spec.msg_id);
+                }
+            }
+            events.extend(m.poll(t).1);
+        }
+        // then nothing is asked again: the link's timeout is what tells.
+        assert!(
+            !events
+                .iter()
+                .any(|e| matches!(e, IntervalEvent::Rerequested { .. })),
+            "{events:?}"
+        );
     }
 }
