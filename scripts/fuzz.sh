@@ -4,6 +4,9 @@
 #
 #   scripts/fuzz.sh [seconds per target, default 300] [target ...]
 #
+# Each run starts from the corpus the last one kept (fuzz/corpora/<target>
+# .tar.xz, minimised with `cargo fuzz cmin`) and keeps its own the same way,
+# so hours of fuzzing add up across runs.
 # cargo-fuzz needs nightly compiler flags; the machine has only stable, so
 # RUSTC_BOOTSTRAP=1 lets stable take them. New corpus entries go to
 # target/fuzz-work/<target> (not the repo: fuzz/corpus stays a small, curated
@@ -27,6 +30,10 @@ for t in "${targets[@]}"; do
   esac
   work=target/fuzz-work/$t
   mkdir -p "$work" "fuzz/artifacts/$t"
+  kept=fuzz/corpora/$t.tar.xz
+  if [ -f "$kept" ] && [ -z "$(ls -A "$work")" ]; then
+    tar -xJf "$kept" -C "$work"
+  fi
   log=target/fuzz-work/$t.log
   set +e
   (cd fuzz && cargo fuzz run -O "$t" "../$work" "corpus/$t" -- \
@@ -38,5 +45,12 @@ for t in "${targets[@]}"; do
   rate=$(grep -o 'stat::average_exec_per_sec: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo "?")
   cov=$(grep -o 'cov: [0-9]*' "$log" | tail -1 || true)
   crashes=$(find "fuzz/artifacts/$t" -type f | wc -l)
+  # Keep the corpus, minimised (in place): the inputs that reach all the
+  # coverage found.
+  (cd fuzz && cargo fuzz cmin -O "$t" "../$work" -- -max_len="$max_len") >>"$log" 2>&1 || true
+  if [ -n "$(ls -A "$work")" ]; then
+    mkdir -p fuzz/corpora
+    tar -cJf "$kept" -C "$work" .
+  fi
   echo "$t: ${seconds} s, ${execs} executions (${rate}/s), ${cov}, corpus $(find "$work" -type f | wc -l) entries, exit ${rc}, crash files ${crashes}"
 done
