@@ -33,9 +33,13 @@ const HOME_POSITION_RATE_HZ: f64 = 0.5;
 /// (GCS_MAVLINK::handle_request_data_stream) — the daemon's 20 Hz become 4.
 const RATE_WINDOW_ARRIVALS: f64 = 20.0;
 const MIN_RATE_WINDOW_S: f64 = 1.0;
-/// Nothing at all from the autopilot for this long: the link is down (or
-/// the autopilot gone), not a rate wrong — no stream is judged until
-/// messages flow again (the link's own timeout says what happened).
+/// No stream at all has arrived for this long, after streams were flowing:
+/// the link is down (or the autopilot gone), not a rate wrong — no stream
+/// is judged until they flow again (the link's own timeout says what
+/// happened). Streams that never started are still judged (and reported
+/// absent). 0.5 s with windows of ≥ 1 s and a tolerance of one half: a
+/// stop late in a window leaves it at half its rate or more, an earlier one
+/// is quiet by the window's end.
 const LINK_QUIET_S: f64 = 0.5;
 
 /// One message stream to request.
@@ -189,7 +193,7 @@ pub struct IntervalManager {
     check_period: Duration,
     tolerance_frac: f64,
     outstanding: Option<usize>,
-    /// Messages of any kind since the last poll, and when the last poll saw some.
+    /// Stream messages since the last poll, and when the last poll saw some.
     arrivals_since_poll: u32,
     last_arrivals_at: Option<Instant>,
 }
@@ -225,9 +229,9 @@ impl IntervalManager {
 
     /// Counts an arrival from the autopilot towards the observed rates.
     pub fn on_message(&mut self, msg_id: u32) {
-        self.arrivals_since_poll = self.arrivals_since_poll.saturating_add(1);
         if let Some(s) = self.streams.iter_mut().find(|s| s.spec.msg_id == msg_id) {
             s.window_count = s.window_count.saturating_add(1);
+            self.arrivals_since_poll = self.arrivals_since_poll.saturating_add(1);
         }
     }
 
@@ -293,7 +297,7 @@ impl IntervalManager {
             self.arrivals_since_poll = 0;
             self.last_arrivals_at = Some(now);
         }
-        let link_quiet = self.last_arrivals_at.is_none_or(|t| {
+        let link_quiet = self.last_arrivals_at.is_some_and(|t| {
             now.saturating_duration_since(t) > Duration::from_secs_f64(LINK_QUIET_S)
         });
         for s in &mut self.streams {
@@ -695,5 +699,30 @@ mod tests {
                 .any(|e| matches!(e, IntervalEvent::Rerequested { .. })),
             "{events:?}"
         );
+    }
+
+    #[test]
+    fn streams_that_never_start_are_still_reported_absent() {
+        // Given an autopilot that accepts every request and sends nothing,
+        let p = params();
+        let t0 = Instant::now();
+        let mut m = IntervalManager::new(ardupilot(), &p.link, &p.telemetry, t0);
+        let mut events = Vec::new();
+        let mut t = t0;
+        for _ in 0..600 {
+            let (mut msg, ev) = m.poll(t);
+            events.extend(ev);
+            while msg.is_some() {
+                m.on_ack(&ack(MavResult::MAV_RESULT_ACCEPTED));
+                msg = m.poll(t).0;
+            }
+            t += Duration::from_millis(100);
+        }
+        // then the required ones are called absent (the link-quiet rule is
+        // for streams that stop, not for streams that never came).
+        assert!(events.contains(&IntervalEvent::Absent {
+            name: "ATTITUDE",
+            optional: false
+        }));
     }
 }
