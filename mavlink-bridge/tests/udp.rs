@@ -440,8 +440,11 @@ fn fly_paper_over_udp(prefixes: &[&str], count: usize) {
             "ardupilot",
             // The autopilot's 3 s timeout is simulated time: at N× it is 3/N
             // s of wall time, and the daemon on a loaded 2-core machine must
-            // never pause that long. 12× keeps it at 0.25 s.
-            12.0,
+            // never pause that long. 8× keeps it at 0.375 s, and the 0.5 s
+            // of vehicle time after which telemetry is stale at 62 ms of wall
+            // time (at 12× it was 42 ms: a full suite on the 2 cores tripped
+            // it twice in one flight, and that flight's flare came in hard).
+            8.0,
             "jsbsim",
             None,
             // As the in-process paper test (jsbsim.rs): in JSBSim's own
