@@ -701,18 +701,19 @@ fn summary(args: &CampaignArgs, r: &[CaseResult], wall_s: f64) -> String {
         wall_s
     );
     let reachable: Vec<&CaseResult> = r.iter().filter(|c| c.any_feasible).collect();
-    let envelope = DaemonParams::load(&args.params, &face_overrides(args.face))
+    // The campaign's profile, once: its envelope and wind limits label the tables.
+    let profile = DaemonParams::load(&args.params, &face_overrides(args.face))
         .ok()
-        .and_then(|p| AircraftProfile::load(&p.aircraft_path()).ok())
-        .map_or_else(
-            || "the profile's operating envelope".to_string(),
-            |p| {
-                format!(
-                    "wind ≤ {} kt, turbulence ≤ {} %",
-                    p.operating_envelope.wind_max_kts, p.operating_envelope.turbulence_max_pct
-                )
-            },
-        );
+        .and_then(|p| AircraftProfile::load(&p.aircraft_path()).ok());
+    let envelope = profile.as_ref().map_or_else(
+        || "the profile's operating envelope".to_string(),
+        |p| {
+            format!(
+                "wind ≤ {} kt, turbulence ≤ {} %",
+                p.operating_envelope.wind_max_kts, p.operating_envelope.turbulence_max_pct
+            )
+        },
+    );
     let _ = writeln!(
         s,
         "Each case is judged twice. **Safe**: contact on a runway surface (any, either way), sink ≤ {} m/s and bank ≤ {}° at contact, airspeed never below {} × stall, bank never beyond {}°. **Precise**: the intended runway's first half, within a quarter of its width, heading ≤ {}°, sink ≤ {} m/s, airspeed ≥ {} × stall, bank ≤ {}° all along. The operating envelope is the weather alone: {envelope}.\n",
@@ -809,10 +810,7 @@ fn summary(args: &CampaignArgs, r: &[CaseResult], wall_s: f64) -> String {
         quantile(det, 1.0)
     );
     let _ = writeln!(s, "Plots: `touchdowns.svg` (along/across the runway), `prediction.svg` (error distribution).\n");
-    let tail_max = DaemonParams::load(&args.params, &face_overrides(args.face))
-        .ok()
-        .and_then(|p| AircraftProfile::load(&p.aircraft_path()).ok())
-        .map(|p| p.touchdown.tailwind_max_kts);
+    let tail_max = profile.as_ref().map(|p| p.touchdown.tailwind_max_kts);
     if let Some(limit) = tail_max {
         let downwind: Vec<String> = r
             .iter()

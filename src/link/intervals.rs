@@ -601,15 +601,20 @@ mod tests {
         }));
     }
 
+    /// Answers every request the manager sends at `t` with ACCEPTED.
+    fn accept_all(m: &mut IntervalManager, t: Instant) {
+        while let (Some(_), _) = m.poll(t) {
+            m.on_ack(&ack(MavResult::MAV_RESULT_ACCEPTED));
+        }
+    }
+
     #[test]
     fn a_rate_someone_else_lowered_is_noticed_within_two_seconds() {
         // Given every stream accepted and arriving at its rate,
         let p = params();
         let t0 = Instant::now();
         let mut m = IntervalManager::new(ardupilot(), &p.link, &p.telemetry, t0);
-        while let (Some(_), _) = m.poll(t0) {
-            m.on_ack(&ack(MavResult::MAV_RESULT_ACCEPTED));
-        }
+        accept_all(&mut m, t0);
         let rate = p.telemetry.attitude_rate_hz;
         assert!(rate >= 10.0, "the case is a fast stream");
         // when ATTITUDE falls to 4 Hz at 10 s (MAVProxy's REQUEST_DATA_STREAM
@@ -676,9 +681,7 @@ mod tests {
         let p = params();
         let t0 = Instant::now();
         let mut m = IntervalManager::new(ardupilot(), &p.link, &p.telemetry, t0);
-        while let (Some(_), _) = m.poll(t0) {
-            m.on_ack(&ack(MavResult::MAV_RESULT_ACCEPTED));
-        }
+        accept_all(&mut m, t0);
         let step = Duration::from_millis(50);
         let mut t = t0;
         let mut events = Vec::new();

@@ -63,23 +63,23 @@ impl ThrottleCheck {
     /// VFR_HUD.throttle at `t_s`; returns the mismatch the moment it is found.
     pub fn on_hud(&mut self, t_s: f64, frac: f64) -> Option<Mismatch> {
         self.hud.push_back((t_s, frac));
-        keep_window(&mut self.hud, t_s);
         self.judge(t_s)
     }
 
     /// The configured servo's throttle reading at `t_s`.
     pub fn on_servo(&mut self, t_s: f64, frac: f64) -> Option<Mismatch> {
         self.servo.push_back((t_s, frac));
-        keep_window(&mut self.servo, t_s);
         self.judge(t_s)
     }
 
+    /// Trims both windows to `t_s` (the other one may not have had a
+    /// sample for a while) and compares them.
     fn judge(&mut self, t_s: f64) -> Option<Mismatch> {
+        keep_window(&mut self.servo, t_s);
+        keep_window(&mut self.hud, t_s);
         if self.found.is_some() {
             return None;
         }
-        keep_window(&mut self.servo, t_s);
-        keep_window(&mut self.hud, t_s);
         if self.hud.len() < MIN_SAMPLES || self.servo.len() < MIN_SAMPLES {
             return None;
         }
