@@ -499,6 +499,41 @@ fn by_weather(cases: &[&CaseResult]) -> String {
     s
 }
 
+/// Safe and precise among `cases` that switched site at least once and
+/// among those that never did, per turbulence bin: whether a change of
+/// mind helps or hurts.
+fn switches_by_turbulence(cases: &[&CaseResult]) -> String {
+    let mut s = String::from(
+        "| turbulence | switched: cases | safe | precise | never switched: cases | safe | precise |\n|---|---|---|---|---|---|---|\n",
+    );
+    for (name, lo, hi) in [
+        ("0–10 %", 0.0, 10.0),
+        ("10–20 %", 10.0, 20.0),
+        ("≥ 20 %", 20.0, f64::INFINITY),
+    ] {
+        let bin = |switched: bool| -> Vec<&CaseResult> {
+            cases
+                .iter()
+                .copied()
+                .filter(|c| (lo..hi).contains(&c.turbulence_pct) && (c.switches > 0) == switched)
+                .collect()
+        };
+        let (sw, never) = (bin(true), bin(false));
+        let _ = writeln!(
+            s,
+            "| {name} | {} | {} | {} | {} | {} | {} |",
+            sw.len(),
+            share(&sw, |c| c.safe),
+            share(&sw, |c| c.precise),
+            never.len(),
+            share(&never, |c| c.safe),
+            share(&never, |c| c.precise)
+        );
+    }
+    s.push('\n');
+    s
+}
+
 /// The touchdown height error's mean and standard deviation per
 /// turbulence bin, over the touchdowns on the intended runway's axis.
 fn height_error_by_turbulence(cases: &[&CaseResult]) -> String {
@@ -774,18 +809,36 @@ fn summary(args: &CampaignArgs, r: &[CaseResult], wall_s: f64) -> String {
     let count = |f: &dyn Fn(&CaseResult) -> bool| r.iter().filter(|c| f(c)).count();
     let landed_on =
         |c: &CaseResult| c.outcome == Outcome::Landed && c.site.is_some() && c.site == c.intended;
-    let _ = writeln!(s, "| chosen site | landed on it | did not |\n|---|---|---|");
     let _ = writeln!(
         s,
-        "| predicted feasible | {} | {} |",
-        count(&|c| c.chosen_feasible && landed_on(c)),
-        count(&|c| c.chosen_feasible && !landed_on(c))
+        "| chosen site | landed on it | did not | landed safely (anywhere) |\n|---|---|---|---|"
     );
+    for (name, feasible) in [
+        ("predicted feasible", true),
+        ("predicted infeasible", false),
+    ] {
+        let of: Vec<&CaseResult> = r.iter().filter(|c| c.chosen_feasible == feasible).collect();
+        let _ = writeln!(
+            s,
+            "| {name} | {} | {} | {} |",
+            count(&|c| c.chosen_feasible == feasible && landed_on(c)),
+            count(&|c| c.chosen_feasible == feasible && !landed_on(c)),
+            share(&of, |c| c.safe)
+        );
+    }
+    s.push('\n');
+    let sinks: Vec<f64> = r
+        .iter()
+        .filter(|c| c.outcome == Outcome::Landed)
+        .filter_map(|c| c.sink_mps)
+        .collect();
     let _ = writeln!(
         s,
-        "| predicted infeasible | {} | {} |\n",
-        count(&|c| !c.chosen_feasible && landed_on(c)),
-        count(&|c| !c.chosen_feasible && !landed_on(c))
+        "**Touchdown sink** (landed, {} cases): median {:.2} m/s, 95th percentile {:.2} m/s, above 2.5 m/s: {}.\n",
+        sinks.len(),
+        quantile(sinks.clone(), 0.5),
+        quantile(sinks.clone(), 0.95),
+        sinks.iter().filter(|&&x| x > 2.5).count()
     );
     let errs: Vec<f64> = r
         .iter()
@@ -834,6 +887,9 @@ fn summary(args: &CampaignArgs, r: &[CaseResult], wall_s: f64) -> String {
     }
     let _ = writeln!(s, "## By weather\n\nCases feasible at the failure; the ground wind is the steady wind turned by the shear, at the runway landed on (else the one intended).\n");
     s.push_str(&by_weather(&reachable));
+    let switched = reachable.iter().filter(|c| c.switches > 0).count();
+    let _ = writeln!(s, "**Site switches** (cases feasible at the failure; {switched} of {} switched at least once, {} switches in all):\n", reachable.len(), reachable.iter().map(|c| c.switches).sum::<usize>());
+    s.push_str(&switches_by_turbulence(&reachable));
     let _ = writeln!(s, "**Touchdown height error** (the miss along the intended runway from its aimed point, divided by the glide ratio: the height the aircraft had too much (+) or too little; touchdowns within 150 m of that runway's centreline, on it or short or long of it):\n");
     s.push_str(&height_error_by_turbulence(&reachable));
     let _ = writeln!(

@@ -1,6 +1,7 @@
 //! The glide flown online: the same guidance and path follower the planner
 //! flew in fast time, stepped by the vehicle's clock.
 
+use super::decision::LoiterState;
 use crate::control::{AttitudeTarget, PathFollower};
 use crate::guidance::{Guidance, GuidanceOutput, LandingGeometry, Phase};
 use crate::model::GliderState;
@@ -102,6 +103,16 @@ impl LiveGlide {
     /// Takes over a re-plan's downwind trim for this pattern.
     pub fn set_downwind_trim(&mut self, trim_m: f64) {
         self.guidance.set_downwind_trim(trim_m);
+    }
+
+    /// In the loiter at `height_m`: its height over what the approach from
+    /// the circle needs, and a lap's loss.
+    pub fn loiter_state(&self, height_m: f64) -> Option<LoiterState> {
+        let g = &self.guidance.geometry;
+        (self.phase() == Phase::Loiter && height_m.is_finite()).then(|| LoiterState {
+            surplus_m: height_m - g.cutoff_height_m,
+            lap_loss_m: g.lap_loss_m(),
+        })
     }
 
     pub fn margin_m(&self) -> Option<f64> {

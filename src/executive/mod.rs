@@ -12,6 +12,7 @@
 //! only times link health, command retries and the STATUSTEXT rate.
 
 pub mod context;
+pub mod decision;
 pub mod glide;
 pub mod ground;
 pub mod roughness;
@@ -39,6 +40,7 @@ use crate::telemetry::state::LandedState;
 use crate::telemetry::VehicleState;
 use crate::units::G_MPS2;
 pub use context::{GlideContext, PlanJob, PlanReason, PlanResult, WindMean};
+use decision::{Decision, DecisionRules, SiteDecisions, Verdict};
 pub use glide::LiveGlide;
 use ground::GroundLink;
 use roughness::AirRoughness;
@@ -224,10 +226,11 @@ pub struct Executive {
     last_refusal: Option<String>,
     /// The plan made at the failure (plots, reports).
     first_plan: Option<PlanResult>,
-    /// Sites left because a re-plan found them unreachable: not taken again
-    /// for this failure while another is feasible (the wind that made them
-    /// unreachable is usually still blowing; no flip-flopping).
-    abandoned: Vec<usize>,
+    /// The verdict history of this glide's sites: whether a re-plan changes
+    /// the site flown (`decision`).
+    decisions: Option<SiteDecisions>,
+    /// The latest "keeping the site although…" has been said (STATUSTEXT).
+    stay_said: bool,
     ground: GroundLink,
     stats: ExecStats,
     out: Vec<MavMessage>,
@@ -275,7 +278,8 @@ impl Executive {
             last_t_s: 0.0,
             last_refusal: None,
             first_plan: None,
-            abandoned: Vec::new(),
+            decisions: None,
+            stay_said: false,
             stats: ExecStats::default(),
             out: Vec::new(),
             notes: Vec::new(),
@@ -428,7 +432,8 @@ impl Executive {
         if matches!(self.stage, Stage::Gliding) && self.authority != Authority::Idle {
             return;
         }
-        self.abandoned.clear();
+        self.decisions = None;
+        self.stay_said = false;
         self.stage = Stage::Monitoring;
         self.authority = Authority::Idle;
         self.glide = None;
@@ -525,6 +530,8 @@ impl Executive {
                     MavSeverity::MAV_SEVERITY_CRITICAL
                 };
                 self.say(sev, &text);
+                let (rules, verdicts) = self.decision_inputs(&r.plan.evaluations);
+                self.decisions = Some(SiteDecisions::new(rules, &verdicts, i));
                 self.begin_glide(i, &r, state, now);
                 self.first_plan = Some(r);
             }
@@ -620,6 +627,26 @@ impl Executive {
         );
     }
 
+    /// The rule's parameters and every site's verdict, as `decision` reads them.
+    fn decision_inputs(&self, evals: &[SiteEvaluation]) -> (DecisionRules, Vec<Verdict>) {
+        let min_margin = self.params.planner.arrival_margin_min_m;
+        let rules = DecisionRules {
+            abandon_after_replans: self.cfg.abandon_after_replans,
+            abandon_at_once_miss_m: self.cfg.abandon_at_once_miss_m,
+            take_back_after_replans: self.cfg.take_back_after_replans,
+            nearest_miss_hysteresis_m: SWITCH_HYSTERESIS_M,
+        };
+        let verdicts = evals
+            .iter()
+            .map(|e| Verdict {
+                feasible: e.feasible,
+                miss_m: miss_m(e, min_margin),
+                reason: e.reason.clone(),
+            })
+            .collect();
+        (rules, verdicts)
+    }
+
     fn on_replan(&mut self, r: PlanResult, sites_json: Vec<serde_json::Value>) {
         self.stats.replans += 1;
         let Some(glide) = self.glide.as_ref() else {
@@ -627,42 +654,35 @@ impl Executive {
         };
         let cur = glide.site;
         let phase = glide.phase();
+        let loiter = glide.loiter_state(r.start.height_m);
         let Some(e_cur) = r.plan.evaluations.get(cur) else {
             return;
         };
         // A pinned site is flown to the end, whatever the re-plan says.
         let committed = phase >= Phase::Approach || !self.cfg.pin_site.is_empty();
-        let mut switched_to = None;
-        let mut why = None;
-        if !e_cur.feasible && !committed {
-            let abandoned = &self.abandoned;
+        let decision = if committed {
+            Decision::Stay { why: None }
+        } else {
+            let (rules, verdicts) = self.decision_inputs(&r.plan.evaluations);
+            let names: Vec<String> = r.plan.evaluations.iter().map(|e| e.site.clone()).collect();
+            let fallback = (!self.cfg.fallback_site.is_empty())
+                .then(|| names.iter().position(|n| *n == self.cfg.fallback_site))
+                .flatten();
             let ctx = self.context.clone();
-            let chosen = ctx.as_ref().and_then(|c| {
-                crate::planner::rank(&c.setup, &r.plan.evaluations, &c.candidates, |i| {
-                    i != cur && !abandoned.contains(&i)
-                })
-            });
-            if let Some((i, pick_why)) = self.pick(&r.plan.evaluations, chosen) {
-                let e_new = &r.plan.evaluations[i];
-                // A feasible site always beats an infeasible one; between two
-                // infeasible ones, only a clearly better margin is worth a
-                // new pattern (no flip-flopping on noise).
-                let min_margin = self.params.planner.arrival_margin_min_m;
-                let better = e_new.feasible
-                    || miss_m(e_new, min_margin) < miss_m(e_cur, min_margin) - SWITCH_HYSTERESIS_M;
-                if i != cur && better && !self.abandoned.contains(&i) {
-                    switched_to = Some(i);
-                    why = Some(format!(
-                        "{}: {}; {}",
-                        e_cur.site,
-                        e_cur.reason.clone().unwrap_or_default(),
-                        pick_why
-                    ));
-                } else if !e_new.feasible {
-                    why = Some(format!("no site feasible; staying on {}", e_cur.site));
-                }
-            }
-        }
+            let evals = &r.plan.evaluations;
+            let best = |allowed: &dyn Fn(usize) -> bool| {
+                ctx.as_ref()
+                    .and_then(|c| crate::planner::rank(&c.setup, evals, &c.candidates, allowed))
+            };
+            let decisions = self
+                .decisions
+                .get_or_insert_with(|| SiteDecisions::new(rules, &verdicts, cur));
+            decisions.on_replan(cur, &verdicts, &names, loiter, best, fallback)
+        };
+        let switched_to = match &decision {
+            Decision::Switch { to, .. } => Some(*to),
+            Decision::Stay { .. } => None,
+        };
         self.note(
             "replanned",
             json!({
@@ -675,43 +695,55 @@ impl Executive {
                 "downwind_trim_m": e_cur.downwind_trim_m,
                 "committed": committed,
                 "switch_to": switched_to.map(|i| r.plan.evaluations[i].site.clone()),
+                "decision": match &decision {
+                    Decision::Stay { why } => why.clone(),
+                    Decision::Switch { why, .. } => Some(why.clone()),
+                },
                 "sites": sites_json,
                 "compute_time_s": r.plan.compute_time_s,
             }),
         );
-        if let Some(i) = switched_to {
-            let Some(ctx) = self.context.clone() else {
-                return;
-            };
-            if !self.abandoned.contains(&cur) {
-                self.abandoned.push(cur);
+        match decision {
+            Decision::Switch {
+                to,
+                why,
+                taken_back,
+            } => {
+                let Some(ctx) = self.context.clone() else {
+                    return;
+                };
+                let e = &r.plan.evaluations[to];
+                tracing::warn!(from = %e_cur.site, to = %e.site, why = %why, "switching landing site");
+                self.stats.site_switches += 1;
+                self.note(
+                    "site_switched",
+                    json!({ "from": e_cur.site, "to": e.site, "why": why, "taken_back": taken_back, "feasible": e.feasible, "predicted_landing_time_s": e.landing_time_s }),
+                );
+                let text = match &e_cur.infeasible {
+                    Some(v) => format!("switch to {}: {}", e.site, v),
+                    None => format!("switch to {}", e.site),
+                };
+                self.say(MavSeverity::MAV_SEVERITY_WARNING, &text);
+                self.stay_said = false;
+                self.glide = Some(LiveGlide::new(&ctx.setup, to, e, &r.start));
+                self.note("phase", json!({ "phase": Phase::Cruise, "site": e.site }));
             }
-            let e = &r.plan.evaluations[i];
-            let why = why.unwrap_or_default();
-            tracing::warn!(from = %e_cur.site, to = %e.site, why = %why, "switching landing site");
-            self.stats.site_switches += 1;
-            self.note(
-                "site_switched",
-                json!({ "from": e_cur.site, "to": e.site, "why": why, "feasible": e.feasible, "predicted_landing_time_s": e.landing_time_s }),
-            );
-            self.say(
-                MavSeverity::MAV_SEVERITY_WARNING,
-                &format!(
-                    "switch to {}: {}",
-                    e.site,
-                    e_cur.reason.clone().unwrap_or_default()
-                ),
-            );
-            self.glide = Some(LiveGlide::new(&ctx.setup, i, e, &r.start));
-            self.note("phase", json!({ "phase": Phase::Cruise, "site": e.site }));
-        } else {
-            // Staying: the re-plan flew this very pattern and says how long
-            // the downwind leg must be to touch down at the aimed point.
-            if let Some(g) = self.glide.as_mut() {
-                g.set_downwind_trim(e_cur.downwind_trim_m);
-            }
-            if let Some(w) = why {
-                self.say(MavSeverity::MAV_SEVERITY_CRITICAL, &w);
+            Decision::Stay { why } => {
+                // Staying: the re-plan flew this very pattern and says how long
+                // the downwind leg must be to touch down at the aimed point.
+                if let Some(g) = self.glide.as_mut() {
+                    g.set_downwind_trim(e_cur.downwind_trim_m);
+                }
+                // Said once each time the verdict turns against the site
+                // flown, not every re-plan (the events have them all).
+                match why {
+                    Some(w) if !self.stay_said => {
+                        self.stay_said = true;
+                        self.say(MavSeverity::MAV_SEVERITY_NOTICE, &w);
+                    }
+                    None => self.stay_said = false,
+                    Some(_) => {}
+                }
             }
         }
     }

@@ -194,6 +194,13 @@ pub struct ExecutiveParams {
     /// Landed at or below this height above the runway at about the touchdown
     /// airspeed, or held there 1 s at any speed (`LiveGlide::touched_down`), m.
     pub landed_height_m: f64,
+    /// The site flown is left only when infeasible in this many re-plans
+    /// running (`executive::decision`).
+    pub abandon_after_replans: u32,
+    /// ... or at once when it misses by this much, m.
+    pub abandon_at_once_miss_m: f64,
+    /// A site left earlier is taken again once feasible this many re-plans running.
+    pub take_back_after_replans: u32,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -698,6 +705,27 @@ impl DaemonParams {
             "m",
             0.05,
             5.0,
+        );
+        c.range_int(
+            "executive.abandon_after_replans",
+            x.abandon_after_replans.into(),
+            "",
+            1,
+            20,
+        );
+        c.range(
+            "executive.abandon_at_once_miss_m",
+            x.abandon_at_once_miss_m,
+            "m",
+            0.0,
+            10_000.0,
+        );
+        c.range_int(
+            "executive.take_back_after_replans",
+            x.take_back_after_replans.into(),
+            "",
+            1,
+            20,
         );
         c.finish()
     }

@@ -1,0 +1,437 @@
+//! Whether a re-plan changes the site being flown: a pure rule over the
+//! re-plans' verdicts, so a choice holds unless the evidence against it
+//! does.
+//!
+//! Why: on JSBSim in Milspec turbulence (200 cases of a seed never flown
+//! before), 51 of the 125 cases with a feasible site switched at least once
+//! — mostly on the wind-sample fraction or the crab verdict flipping around
+//! its threshold between two re-plans 5 s apart — and they landed safely
+//! half as often as those that did not; 21 left a feasible site for a
+//! "nearest miss". A pilot does not change fields on one gust. So:
+//!
+//! - the site flown is left only on a *persistent* verdict: infeasible in
+//!   [`DecisionRules::abandon_after_replans`] re-plans running, or at once
+//!   when it misses by [`DecisionRules::abandon_at_once_miss_m`] or more (a
+//!   verdict no gust flips: lands short by hundreds of metres, leaves the
+//!   envelope);
+//! - a site loitered over is kept while the height it has over what its
+//!   approach needs exceeds a lap's loss (the loiter itself absorbs the
+//!   error: the approach begins when the height is right);
+//! - a site left before may be taken back once it has been feasible in
+//!   [`DecisionRules::take_back_after_replans`] re-plans running;
+//! - a site that has been feasible while flown is never given up for a
+//!   nearest miss unless its own verdict is decisive (the miss above): a
+//!   soft verdict (a thin margin, a share of the wind samples, the crab) on
+//!   the nominal landing beats a site that does not land even nominally.
+
+/// The rule's parameters (`[executive]`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DecisionRules {
+    pub abandon_after_replans: u32,
+    pub abandon_at_once_miss_m: f64,
+    pub take_back_after_replans: u32,
+    /// With no site feasible, another infeasible one is taken only if it
+    /// misses by this much less, m.
+    pub nearest_miss_hysteresis_m: f64,
+}
+
+/// What the rule needs of one site's latest evaluation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Verdict {
+    pub feasible: bool,
+    /// How far from feasible, m (0 when feasible; see `executive::miss_m`).
+    pub miss_m: f64,
+    /// Why not feasible, for the messages.
+    pub reason: Option<String>,
+}
+
+/// The loiter over the site flown, when the aircraft is in it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LoiterState {
+    /// Height above what the approach from the loiter needs, m.
+    pub surplus_m: f64,
+    /// Height one lap of the circle costs, m.
+    pub lap_loss_m: f64,
+}
+
+/// The outcome of one re-plan.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Decision {
+    /// Keep the site flown; `why` when its verdict is against it.
+    Stay { why: Option<String> },
+    Switch {
+        to: usize,
+        why: String,
+        /// `to` was left earlier in this glide.
+        taken_back: bool,
+    },
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Track {
+    feasible_run: u32,
+    infeasible_run: u32,
+    abandoned: bool,
+    /// Feasible at least once while it was the site flown.
+    feasible_while_flown: bool,
+}
+
+/// The verdict history of every site of one glide.
+#[derive(Debug, Clone)]
+pub struct SiteDecisions {
+    rules: DecisionRules,
+    tracks: Vec<Track>,
+}
+
+impl SiteDecisions {
+    /// The first plan's verdicts and the site it chose to fly.
+    pub fn new(rules: DecisionRules, verdicts: &[Verdict], flown: usize) -> Self {
+        let mut d = Self {
+            rules,
+            tracks: vec![Track::default(); verdicts.len()],
+        };
+        d.observe(verdicts);
+        if let Some(t) = d.tracks.get_mut(flown) {
+            t.feasible_while_flown = verdicts[flown].feasible;
+        }
+        d
+    }
+
+    fn observe(&mut self, verdicts: &[Verdict]) {
+        if self.tracks.len() < verdicts.len() {
+            self.tracks.resize(verdicts.len(), Track::default());
+        }
+        for (t, v) in self.tracks.iter_mut().zip(verdicts) {
+            if v.feasible {
+                t.feasible_run += 1;
+                t.infeasible_run = 0;
+            } else {
+                t.infeasible_run += 1;
+                t.feasible_run = 0;
+            }
+        }
+    }
+
+    /// Whether site `i` has been left in this glide.
+    pub fn abandoned(&self, i: usize) -> bool {
+        self.tracks.get(i).is_some_and(|t| t.abandoned)
+    }
+
+    /// One re-plan while flying site `flown` (not yet committed to it).
+    /// `best_feasible(allowed)` is the planner's ranking over the feasible
+    /// sites `allowed` admits; `fallback` the configured fallback site.
+    pub fn on_replan(
+        &mut self,
+        flown: usize,
+        verdicts: &[Verdict],
+        names: &[String],
+        loiter: Option<LoiterState>,
+        best_feasible: impl Fn(&dyn Fn(usize) -> bool) -> Option<usize>,
+        fallback: Option<usize>,
+    ) -> Decision {
+        self.observe(verdicts);
+        let Some(v) = verdicts.get(flown) else {
+            return Decision::Stay { why: None };
+        };
+        let name = |i: usize| names.get(i).map_or("?", String::as_str);
+        if v.feasible {
+            self.tracks[flown].feasible_while_flown = true;
+            return Decision::Stay { why: None };
+        }
+        let reason = v.reason.clone().unwrap_or_default();
+        let run = self.tracks[flown].infeasible_run;
+        let decisive = v.miss_m >= self.rules.abandon_at_once_miss_m;
+        if let Some(l) = loiter.filter(|l| l.surplus_m > l.lap_loss_m && !decisive) {
+            return Decision::Stay {
+                why: Some(format!(
+                    "keeping {}: {reason}, but loitering with {:.0} m to spare (a lap costs {:.0} m)",
+                    name(flown),
+                    l.surplus_m,
+                    l.lap_loss_m
+                )),
+            };
+        }
+        if !decisive && run < self.rules.abandon_after_replans {
+            return Decision::Stay {
+                why: Some(format!(
+                    "keeping {}: {reason} ({run} of {} re-plans)",
+                    name(flown),
+                    self.rules.abandon_after_replans
+                )),
+            };
+        }
+        let persistence = if decisive {
+            "decisive".to_string()
+        } else {
+            format!("{run} re-plans running")
+        };
+        let tracks = &self.tracks;
+        let take_back = self.rules.take_back_after_replans;
+        let eligible = |i: usize| {
+            i != flown
+                && verdicts.get(i).is_some_and(|v| v.feasible)
+                && tracks
+                    .get(i)
+                    .is_some_and(|t| !t.abandoned || t.feasible_run >= take_back)
+        };
+        if let Some(to) = best_feasible(&eligible).filter(|&i| eligible(i)) {
+            let taken_back = self.tracks[to].abandoned;
+            let how = if taken_back {
+                format!(
+                    "{} taken back, feasible {} re-plans running",
+                    name(to),
+                    self.tracks[to].feasible_run
+                )
+            } else {
+                format!("{} best feasible", name(to))
+            };
+            return self.switch(
+                flown,
+                to,
+                format!("{}: {reason} ({persistence}); {how}", name(flown)),
+                taken_back,
+            );
+        }
+        // No other site is feasible. A site that landed while flown keeps
+        // its nominal landing unless its own verdict is decisive.
+        if self.tracks[flown].feasible_while_flown && !decisive {
+            return Decision::Stay {
+                why: Some(format!(
+                    "keeping {}: {reason}; no other site feasible",
+                    name(flown)
+                )),
+            };
+        }
+        let nearest = fallback
+            .filter(|&j| j != flown && j < verdicts.len())
+            .or_else(|| {
+                (0..verdicts.len())
+                    .filter(|&j| j != flown && !self.abandoned(j))
+                    .min_by(|&a, &b| verdicts[a].miss_m.total_cmp(&verdicts[b].miss_m))
+            });
+        match nearest {
+            Some(j) if verdicts[j].miss_m < v.miss_m - self.rules.nearest_miss_hysteresis_m => {
+                let what = if Some(j) == fallback {
+                    "fallback site"
+                } else {
+                    "nearest miss"
+                };
+                self.switch(
+                    flown,
+                    j,
+                    format!(
+                        "{}: {reason} ({persistence}); none feasible: {what} {}",
+                        name(flown),
+                        name(j)
+                    ),
+                    false,
+                )
+            }
+            _ => Decision::Stay {
+                why: Some(format!(
+                    "no site feasible; staying on {}: {reason}",
+                    name(flown)
+                )),
+            },
+        }
+    }
+
+    fn switch(&mut self, from: usize, to: usize, why: String, taken_back: bool) -> Decision {
+        self.tracks[from].abandoned = true;
+        let t = &mut self.tracks[to];
+        t.abandoned = false;
+        t.feasible_while_flown = t.feasible_run > 0;
+        Decision::Switch {
+            to,
+            why,
+            taken_back,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const RULES: DecisionRules = DecisionRules {
+        abandon_after_replans: 3,
+        abandon_at_once_miss_m: 300.0,
+        take_back_after_replans: 3,
+        nearest_miss_hysteresis_m: 20.0,
+    };
+
+    fn ok() -> Verdict {
+        Verdict {
+            feasible: true,
+            miss_m: 0.0,
+            reason: None,
+        }
+    }
+
+    fn no(miss_m: f64, reason: &str) -> Verdict {
+        Verdict {
+            feasible: false,
+            miss_m,
+            reason: Some(reason.into()),
+        }
+    }
+
+    fn names(n: usize) -> Vec<String> {
+        (0..n).map(|i| format!("S{i}")).collect()
+    }
+
+    /// The planner's ranking stand-in: the lowest index allowed and feasible.
+    fn first(verdicts: &[Verdict]) -> impl Fn(&dyn Fn(usize) -> bool) -> Option<usize> + '_ {
+        move |allowed| (0..verdicts.len()).find(|&i| verdicts[i].feasible && allowed(i))
+    }
+
+    fn replan(d: &mut SiteDecisions, flown: usize, v: &[Verdict]) -> Decision {
+        d.on_replan(flown, v, &names(v.len()), None, first(v), None)
+    }
+
+    #[test]
+    fn a_verdict_flickering_around_its_threshold_does_not_switch() {
+        // Given site 1 flown, feasible at the failure, and site 0 feasible
+        // throughout (ranked first),
+        let start = [ok(), ok()];
+        let mut d = SiteDecisions::new(RULES, &start, 1);
+        // when site 1's wind-sample share flips below and above its threshold
+        // on alternate re-plans for a minute,
+        let soft = no(20.0, "lands in only 38 % of the wind samples");
+        for k in 0..12 {
+            let v = if k % 2 == 0 {
+                [ok(), soft.clone()]
+            } else {
+                [ok(), ok()]
+            };
+            // then it is kept every time, saying why when the verdict is against it.
+            match replan(&mut d, 1, &v) {
+                Decision::Stay { why } => assert_eq!(why.is_some(), k % 2 == 0),
+                other => panic!("re-plan {k}: {other:?}"),
+            }
+        }
+        // But infeasible three re-plans running, it is left for site 0.
+        for _ in 0..2 {
+            assert!(matches!(
+                replan(&mut d, 1, &[ok(), soft.clone()]),
+                Decision::Stay { .. }
+            ));
+        }
+        match replan(&mut d, 1, &[ok(), soft.clone()]) {
+            Decision::Switch { to, why, .. } => {
+                assert_eq!(to, 0);
+                assert!(why.contains("3 re-plans running"), "{why}");
+                assert!(why.contains("38 %"), "{why}");
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn a_decisive_verdict_leaves_at_once() {
+        let mut d = SiteDecisions::new(RULES, &[ok(), ok()], 1);
+        match replan(&mut d, 1, &[ok(), no(850.0, "lands short by 800 m")]) {
+            Decision::Switch { to: 0, why, .. } => assert!(why.contains("decisive"), "{why}"),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn the_site_loitered_over_with_surplus_is_kept() {
+        // Given site 1 flown and loitered over with 300 m more than its
+        // approach needs, a lap costing 120 m,
+        let mut d = SiteDecisions::new(RULES, &[ok(), ok()], 1);
+        let loiter = LoiterState {
+            surplus_m: 300.0,
+            lap_loss_m: 120.0,
+        };
+        let v = [ok(), no(31.0, "lands in only 38 % of the wind samples")];
+        // when every re-plan finds it not robust,
+        for _ in 0..10 {
+            let r = d.on_replan(1, &v, &names(2), Some(loiter), first(&v), None);
+            // then it is kept, and the message says why.
+            match r {
+                Decision::Stay { why: Some(w) } => assert!(w.contains("loitering"), "{w}"),
+                other => panic!("{other:?}"),
+            }
+        }
+        // Down to less than a lap's surplus, the persistent verdict counts.
+        let low = LoiterState {
+            surplus_m: 80.0,
+            ..loiter
+        };
+        let r = d.on_replan(1, &v, &names(2), Some(low), first(&v), None);
+        assert!(matches!(r, Decision::Switch { to: 0, .. }), "{r:?}");
+    }
+
+    #[test]
+    fn an_abandoned_site_robustly_feasible_again_is_taken_back() {
+        // Given site 0 left for site 2 after three re-plans landing short,
+        let mut d = SiteDecisions::new(RULES, &[ok(), ok(), ok()], 0);
+        let short = no(120.0, "lands short by 70 m");
+        let thin = no(30.0, "arrival margin 20 m below the minimum 50 m");
+        let long = no(500.0, "lands 450 m too far along the runway");
+        for _ in 0..2 {
+            replan(&mut d, 0, &[short.clone(), long.clone(), ok()]);
+        }
+        let r = replan(&mut d, 0, &[short.clone(), long.clone(), ok()]);
+        assert!(matches!(r, Decision::Switch { to: 2, .. }), "{r:?}");
+        assert!(d.abandoned(0));
+        // when site 0 is feasible again (the wind backed) while site 2 turns
+        // thin: for two re-plans site 2 is kept (its verdict is not yet
+        // persistent, and site 0 not yet robust),
+        for _ in 0..2 {
+            let v = [ok(), long.clone(), thin.clone()];
+            assert!(matches!(replan(&mut d, 2, &v), Decision::Stay { .. }));
+        }
+        // then on the third, site 2 persistently thin and site 0 feasible
+        // three re-plans running, site 0 is taken back.
+        let v = [ok(), long.clone(), thin.clone()];
+        match replan(&mut d, 2, &v) {
+            Decision::Switch {
+                to: 0,
+                taken_back: true,
+                why,
+            } => assert!(why.contains("taken back"), "{why}"),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn a_nearest_miss_never_replaces_a_site_that_landed_while_flown() {
+        // Given site 0 flown, feasible at the failure, the only site,
+        // besides site 1 which never lands,
+        let mut d = SiteDecisions::new(RULES, &[ok(), no(60.0, "short")], 0);
+        // when site 0 turns persistently not robust (soft) and site 1 misses
+        // by less,
+        let v = [
+            no(40.0, "lands in only 20 % of the wind samples"),
+            no(10.0, "thin"),
+        ];
+        for _ in 0..6 {
+            // then site 0 is kept.
+            match replan(&mut d, 0, &v) {
+                Decision::Stay { why: Some(w) } => assert!(!w.is_empty()),
+                other => panic!("{other:?}"),
+            }
+        }
+        // A decisive verdict on site 0 does give it up for the nearest miss.
+        let v = [no(2050.0, "lands short by 2000 m"), no(10.0, "thin")];
+        match replan(&mut d, 0, &v) {
+            Decision::Switch { to: 1, why, .. } => assert!(why.contains("nearest miss"), "{why}"),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn a_nearest_miss_flown_gives_way_to_a_clearly_nearer_one_only() {
+        // Flying site 0, a nearest miss from the start (none feasible).
+        let mut d = SiteDecisions::new(RULES, &[no(100.0, "short"), no(110.0, "short")], 0);
+        for _ in 0..3 {
+            let r = replan(&mut d, 0, &[no(100.0, "short"), no(90.0, "short")]);
+            assert!(matches!(r, Decision::Stay { .. }), "{r:?}");
+        }
+        let r = replan(&mut d, 0, &[no(100.0, "short"), no(60.0, "short")]);
+        assert!(matches!(r, Decision::Switch { to: 1, .. }), "{r:?}");
+    }
+}
