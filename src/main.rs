@@ -450,7 +450,7 @@ fn plan_json(plan: &masc::planner::Plan) -> serde_json::Value {
                 "landing_time_s": e.landing_time_s,
                 "arrival_margin_m": e.arrival_margin_m,
                 "reason": e.reason,
-                "wind_success_frac": e.wind_success_frac,
+                "safe_probability": e.safe_probability,
                 "tailwind_kts": e.tailwind_kts,
                 "crosswind_kts": e.crosswind_kts,
                 "within_wind_limits": e.within_wind_limits,
@@ -491,7 +491,7 @@ fn print_plan(scenario: &Scenario, start: &masc::model::GliderState, plan: &masc
         "landing_s",
         "cruise/loiter/approach",
         "margin_m",
-        "winds_ok",
+        "p_safe",
         "tail/x_kt",
         "cpu_ms"
     );
@@ -505,7 +505,7 @@ fn print_plan(scenario: &Scenario, start: &masc::model::GliderState, plan: &masc
             num(e.landing_time_s),
             format!("{cruise:.0}/{loiter:.0}/{:.0}", approach + flare),
             num(e.arrival_margin_m),
-            e.wind_success_frac
+            e.safe_probability
                 .map_or("-".to_string(), |f| format!("{:.0}%", 100.0 * f)),
             format!(
                 "{:+.0}/{:.0}{}",

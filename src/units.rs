@@ -75,3 +75,42 @@ mod tests {
         assert!((wrap_2pi(2.0 * PI + 0.25) - 0.25).abs() < 1e-12);
     }
 }
+
+/// The standard normal quantile Φ⁻¹(p) for p in (0, 1) (Abramowitz and
+/// Stegun 26.2.23: error below 4.5·10⁻⁴, ample for sampling); p is kept
+/// 10⁻⁹ inside the interval, so the result is always finite.
+#[must_use]
+pub fn normal_quantile(p: f64) -> f64 {
+    let p = if p.is_finite() {
+        p.clamp(1e-9, 1.0 - 1e-9)
+    } else {
+        0.5
+    };
+    let tail = |q: f64| {
+        let t = (-2.0 * q.ln()).sqrt();
+        t - (2.515_517 + 0.802_853 * t + 0.010_328 * t * t)
+            / (1.0 + 1.432_788 * t + 0.189_269 * t * t + 0.001_308 * t * t * t)
+    };
+    if p < 0.5 {
+        -tail(p)
+    } else {
+        tail(1.0 - p)
+    }
+}
+
+#[cfg(test)]
+mod normal_quantile_tests {
+    use super::normal_quantile;
+
+    #[test]
+    fn normal_quantiles_match_the_table() {
+        for (p, z) in [(0.5, 0.0), (0.8413, 1.0), (0.975, 1.96), (0.05, -1.645)] {
+            assert!(
+                (normal_quantile(p) - z).abs() < 2e-3,
+                "{p}: {}",
+                normal_quantile(p)
+            );
+        }
+        assert!(normal_quantile(0.0).is_finite() && normal_quantile(f64::NAN).abs() < 2e-3);
+    }
+}

@@ -161,7 +161,7 @@ fn site_four_follows_the_glide_ratio() {
     let better = masc::model::Polar::new(35.0, 11.5, &[], &[]);
     setup.glider.polar = better;
     // The nominal glide only: the robustness check is another question.
-    setup.min_wind_success_frac = 0.0;
+    setup.min_safe_probability = 0.0;
     let (_, plan) = masc::sim::plan_scenario(&setup, &sc);
     let site4 = plan.evaluations.iter().find(|e| e.site == "site4").unwrap();
     assert!(site4.feasible, "{:?}", site4.reason);
@@ -460,38 +460,52 @@ fn the_downwind_trim_puts_the_touchdown_at_the_aimed_point() {
     // flown in a 7 m/s wind along the runway or against it (the estimate of
     // the moment was wrong when the slopes were computed),
     let sc = scenario("paper-t1-trial1.toml");
-    let (setup, _) = setup_for(&sc);
+    let (with_s_turns, _) = setup_for(&sc);
     let start = masc::sim::state_at_failure(&sc, &masc::model::weather::WindField::calm());
     let runway = masc::sim::candidates(&sc)[0].runway;
     let along_wind = [
         7.0 * runway.heading_rad.cos(),
         7.0 * runway.heading_rad.sin(),
     ];
-    let target_m = setup.guidance.touchdown_frac * runway.length_m;
-    for wind in [along_wind, [-along_wind[0], -along_wind[1]]] {
-        let placed = masc::planner::Pattern::fresh(&setup, &start, runway, [0.0, 0.0]);
-        let untrimmed = fly_whole_in(&setup, &start, placed.clone(), wind, 1800.0);
-        // when the planner trims the downwind leg from its fast-time flight,
-        let (trimmed_pattern, trimmed) =
-            masc::planner::trimmed_flight(&setup, &start, placed, wind);
-        let miss = |f: &masc::planner::Flight| f.touchdown.unwrap().along_m - target_m;
-        println!(
-            "wind {wind:.1?}: untrimmed {:+.0} m, trimmed {:+.0} m (trim {:+.0} m)",
-            miss(&untrimmed),
-            miss(&trimmed),
-            trimmed_pattern.guidance.downwind_trim_m()
-        );
-        assert!(miss(&untrimmed).abs() > 60.0, "the wind does move it");
-        if miss(&untrimmed) > 0.0 {
-            // then a long touchdown comes to the aimed point (the surplus is
-            // flown off on a longer downwind leg),
-            assert!(miss(&trimmed).abs() < 60.0);
-        } else {
-            // and a short one is not hidden by cutting the pattern shorter:
-            // the planner reports it (a wind that keeps changing would eat
-            // the corner cut; closed_loop's wind-turns test crashed so).
-            assert_eq!(trimmed_pattern.guidance.downwind_trim_m(), 0.0);
-            assert_eq!(miss(&trimmed), miss(&untrimmed));
+    let target_m = with_s_turns.guidance.touchdown_frac * runway.length_m;
+    let mut without = with_s_turns.clone();
+    without.guidance.s_turn_max_rad = 0.0;
+    for (setup, s_turns) in [(&with_s_turns, true), (&without, false)] {
+        for wind in [along_wind, [-along_wind[0], -along_wind[1]]] {
+            let placed = masc::planner::Pattern::fresh(setup, &start, runway, [0.0, 0.0]);
+            let untrimmed = fly_whole_in(setup, &start, placed.clone(), wind, 1800.0);
+            // when the planner trims the downwind leg from its fast-time flight,
+            let (trimmed_pattern, trimmed) =
+                masc::planner::trimmed_flight(setup, &start, placed, wind);
+            let miss = |f: &masc::planner::Flight| f.touchdown.unwrap().along_m - target_m;
+            println!(
+                "S-turns {s_turns}, wind {wind:.1?}: untrimmed {:+.0} m, trimmed {:+.0} m (trim {:+.0} m)",
+                miss(&untrimmed),
+                miss(&trimmed),
+                trimmed_pattern.guidance.downwind_trim_m()
+            );
+            if s_turns && miss(&untrimmed) > -60.0 {
+                // then with S-turns the final's own energy management,
+                // on the path of the wind of the moment, already brings a
+                // long touchdown to the aimed point, and the trim keeps it;
+                assert!(miss(&untrimmed).abs() < 60.0);
+                assert!(miss(&trimmed).abs() < 60.0);
+                continue;
+            }
+            assert!(miss(&untrimmed).abs() > 60.0, "the wind does move it");
+            if miss(&untrimmed) > 0.0 {
+                // without them a long touchdown comes to the aimed point
+                // by the trim (the surplus is flown off on a longer
+                // downwind leg),
+                assert!(miss(&trimmed).abs() < 60.0);
+            } else {
+                // and a short one is not hidden by cutting the pattern
+                // shorter: the planner reports it (a wind that keeps
+                // changing would eat the corner cut; closed_loop's
+                // wind-turns test crashed so).
+                assert_eq!(trimmed_pattern.guidance.downwind_trim_m(), 0.0);
+                assert_eq!(miss(&trimmed), miss(&untrimmed));
+            }
         }
     }
 }
@@ -534,17 +548,19 @@ fn the_trimmed_flight_is_the_flight_its_pattern_flies_from_the_start() {
 #[test]
 fn a_wind_sample_that_stops_early_is_counted_as_its_whole_flight() {
     // Given sites 2–27 km around the paper's trial 1 start in a 6 m/s wind,
-    // each evaluated with 32 wind samples (which stop once the site is out
-    // of reach or the judge is bound to refuse them),
+    // each evaluated with 32 samples of wind and of vertical air on the
+    // base and final (σ 0.8 m/s), which stop once the site is out of reach
+    // or the envelope is left,
     let sc = scenario("paper-t1-trial1.toml");
     let (mut setup, _) = setup_for(&sc);
     setup.wind_samples = 32;
+    setup.vertical_air_sigma_mps = 0.8;
     let start = masc::sim::state_at_failure(&sc, &masc::model::weather::WindField::calm());
     let wind = [-5.5, -2.4];
     let mut sampler = setup.clone();
     sampler.step_s *= masc::planner::SAMPLE_STEP_FACTOR;
-    sampler.touchdown_max_frac = 1.0;
-    let (mut partial, mut refused_by_margin) = (0, 0);
+    let ups: Vec<f64> = masc::planner::vertical_air_samples(0.8, 32).collect();
+    let mut partial = 0;
     for i in 0..24 {
         let a = i as f64 * 2.399_963;
         let heading = (i as f64 * 1.1) % std::f64::consts::TAU;
@@ -555,36 +571,67 @@ fn a_wind_sample_that_stops_early_is_counted_as_its_whole_flight() {
         };
         let e = masc::planner::evaluate(&setup, &start, wind, &c);
         // when every sample is flown whole with the evaluated pattern and
-        // judged as the evaluation judges it,
+        // judged as a safe landing,
         let fresh = masc::planner::Pattern::fresh(&setup, &start, c.runway, wind);
         let (pattern, _) = masc::planner::trimmed_flight(&setup, &start, fresh, wind);
+        let top_m = pattern.guidance.geometry.cutoff_height_m;
         let mut lands = 0;
-        for w in masc::planner::wind_samples(wind, 32) {
-            let f = fly_whole_in(&sampler, &start, pattern.clone(), w, setup.max_glide_time_s);
-            if masc::planner::judge(&sampler, &f, &c.runway).is_none() {
+        for (w, up) in masc::planner::wind_samples(wind, 32).zip(ups.iter().copied()) {
+            let f = masc::planner::fly_pattern(
+                &sampler,
+                &start,
+                pattern.clone(),
+                &mut |_| w,
+                &mut |_, h, _| masc::model::weather::WindSample {
+                    ne_mps: w,
+                    up_mps: if h <= top_m { up } else { 0.0 },
+                },
+                start.t_s + setup.max_glide_time_s,
+                f64::INFINITY,
+            );
+            if masc::planner::lands_safely(&sampler, &f, &c.runway) {
                 lands += 1;
             }
-            if f.margin_m.is_some_and(|m| m < setup.arrival_margin_min_m) {
-                refused_by_margin += 1;
-            }
         }
-        // then the share that lands is the evaluation's.
-        let frac = e.wind_success_frac.unwrap();
+        // then the share that lands is the evaluation's probability.
+        let p = e.safe_probability.unwrap();
         assert_eq!(
             lands as f64 / 32.0,
-            frac,
+            p,
             "{}: {lands} of 32 land whole",
             c.name
         );
-        partial += usize::from(frac > 0.0 && frac < 1.0);
+        partial += usize::from(p > 0.0 && p < 1.0);
     }
-    // The early stops were exercised: some sites split their samples, and
-    // some samples' margins were below the minimum (where they stop).
+    // The early stops were exercised on sites that split their samples.
     assert!(partial >= 3, "{partial} sites with a split verdict");
-    assert!(
-        refused_by_margin >= 10,
-        "{refused_by_margin} refused by their margin"
+}
+
+#[test]
+fn the_vertical_air_samples_are_normal_quantiles_that_lower_the_probability() {
+    // The samples' vertical air: zero mean, the σ asked for, none in still air.
+    let ups: Vec<f64> = masc::planner::vertical_air_samples(1.0, 243).collect();
+    let mean = ups.iter().sum::<f64>() / 243.0;
+    let sd = (ups.iter().map(|u| (u - mean).powi(2)).sum::<f64>() / 242.0).sqrt();
+    assert!(mean.abs() < 0.01 && (sd - 1.0).abs() < 0.05, "{mean} {sd}");
+    assert!(masc::planner::vertical_air_samples(0.0, 8).all(|u| u == 0.0));
+    // Given a site the still-air samples all land on, when the samples
+    // meet rough air's vertical motion on the base and final, then fewer of
+    // them land: the probability reflects the air.
+    let sc = scenario("paper-t1-trial1.toml");
+    let (mut setup, _) = setup_for(&sc);
+    setup.wind_samples = 16;
+    let (_, calm) = masc::sim::plan_scenario(&setup, &sc);
+    let p_calm = calm.evaluations[0].safe_probability.unwrap();
+    setup.vertical_air_sigma_mps = 2.0;
+    let (_, rough) = masc::sim::plan_scenario(&setup, &sc);
+    let p_rough = rough.evaluations[0].safe_probability.unwrap();
+    println!(
+        "{}: p_safe {p_calm} in still air, {p_rough} at σ 2 m/s",
+        calm.evaluations[0].site
     );
+    assert_eq!(p_calm, 1.0);
+    assert!(p_rough < p_calm);
 }
 
 #[test]
@@ -632,4 +679,75 @@ fn the_ranking_weighs_the_runway_wind_as_a_pilot_does() {
     assert_eq!(rank(&e).as_deref(), Some("site1"));
     e[0].feasible = false;
     assert_eq!(rank(&e).as_deref(), Some("site1 (reverse)"));
+}
+
+/// Trial 1's aircraft 5 km out on the extended centreline of a 1200 m
+/// runway at the origin (heading north), `above_m` above its glide path.
+fn straight_in_high(setup: &Setup, above_m: f64) -> (GliderState, Runway) {
+    let runway = Runway {
+        threshold_ne_m: nalgebra::Vector2::new(0.0, 0.0),
+        height_m: 0.0,
+        heading_rad: 0.0,
+        length_m: 1200.0,
+        width_m: 30.0,
+    };
+    let g = &setup.glider;
+    let path_m = 5_000.0 * g.sink_eas_mps(g.best_glide_mps, 0.0) / g.best_glide_mps;
+    let start = GliderState {
+        t_s: 0.0,
+        north_m: -5_000.0,
+        east_m: 0.0,
+        height_m: path_m + above_m,
+        heading_rad: 0.0,
+        bank_rad: 0.0,
+        airspeed_mps: g.best_glide_mps,
+        climb_mps: -3.7,
+        vel_ne_mps: [g.best_glide_mps, 0.0],
+    };
+    (start, runway)
+}
+
+#[test]
+fn a_straight_in_with_surplus_is_flown_as_one_with_s_turns_and_lands_in_the_first_half() {
+    // Given the aircraft 5 km out on the extended centreline, 150 m above
+    // its glide path in still air (a surplus just over a lap's loss),
+    let sc = scenario("paper-t1-trial1.toml");
+    let (setup, _) = setup_for(&sc);
+    let (start, runway) = straight_in_high(&setup, 150.0);
+    let along = |s: &Setup| {
+        let c = masc::planner::Candidate {
+            name: "rwy".into(),
+            runway,
+            cost_s: 0.0,
+        };
+        masc::planner::evaluate(s, &start, [0.0, 0.0], &c)
+    };
+    // when it is planned and flown with S-turns allowed,
+    let e = along(&setup);
+    let td = e.touchdown.expect("lands");
+    let max_cross_m = e
+        .flight
+        .track
+        .iter()
+        .map(|p| p.east_m.abs())
+        .fold(0.0, f64::max);
+    println!(
+        "S-turns: {:?} along {:.0} m, cross {:.1} m, widest {max_cross_m:.0} m off the centreline, feasible {} ({:?})",
+        e.flight.phases, td.along_m, td.cross_m, e.feasible, e.reason
+    );
+    // then it is flown as a straight-in, the surplus flown off in S-turns
+    // beside the centreline, and it touches down in the runway's first
+    // half, on the centreline, aligned;
+    assert!(max_cross_m > 50.0, "it weaved");
+    assert!(td.along_m > 0.0 && td.along_m < 0.5 * runway.length_m);
+    assert!(td.cross_m.abs() < 7.5 && td.heading_err_rad.abs() < 5f64.to_radians());
+    assert!(e.feasible, "{:?}", e.reason);
+    // Without S-turns (`guidance.s_turn_max_deg = 0`) there is no
+    // straight-in: the aircraft flies to the circle beside the final's
+    // start, turns away from the runway there and cuts back: short.
+    let mut straight = setup.clone();
+    straight.guidance.s_turn_max_rad = 0.0;
+    let e0 = along(&straight);
+    println!("without: {:?} ({:?})", e0.flight.phases, e0.reason);
+    assert!(!e0.feasible);
 }

@@ -122,6 +122,9 @@ pub struct CaseResult {
     pub feasible_within_wind_limits: bool,
     /// The site chosen at the failure was predicted feasible.
     pub chosen_feasible: bool,
+    /// The planner's estimated probability of a safe landing on the site
+    /// chosen at the failure (`None` with a single wind sample).
+    pub predicted_safe_probability: Option<f64>,
     pub intended: Option<String>,
     pub outcome: Outcome,
     pub site: Option<String>,
@@ -323,6 +326,7 @@ fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
     )?;
     let sel = run.events.iter().find(|e| e.event == "site_selected");
     let chosen_feasible = sel.is_some_and(|e| e.detail["feasible"] == true);
+    let predicted_safe_probability = sel.and_then(|e| e.detail["safe_probability"].as_f64());
     let any_feasible = sel.is_some_and(|e| {
         e.detail["sites"]
             .as_array()
@@ -395,6 +399,7 @@ fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
         any_feasible,
         feasible_within_wind_limits,
         chosen_feasible,
+        predicted_safe_probability,
         intended,
         outcome: run.report.outcome,
         site,
@@ -528,6 +533,41 @@ fn switches_by_turbulence(cases: &[&CaseResult]) -> String {
             never.len(),
             share(&never, |c| c.safe),
             share(&never, |c| c.precise)
+        );
+    }
+    s.push('\n');
+    s
+}
+
+/// Predicted probability of a safe landing (the site chosen at the
+/// failure) against the flown outcome, by decile of the prediction: a
+/// calibrated verdict has the flown safe rate near the predicted one.
+fn reliability(cases: &[CaseResult]) -> String {
+    let mut s = String::from(
+        "| predicted | cases | mean predicted | flown safe | difference |\n|---|---|---|---|---|\n",
+    );
+    for d in 0..10 {
+        let (lo, hi) = (d as f64 / 10.0, (d + 1) as f64 / 10.0);
+        let bin: Vec<(f64, bool)> = cases
+            .iter()
+            .filter_map(|c| Some((c.predicted_safe_probability?, c.safe)))
+            .filter(|(p, _)| *p >= lo && (*p < hi || (d == 9 && *p <= 1.0)))
+            .collect();
+        if bin.is_empty() {
+            continue;
+        }
+        let n = bin.len() as f64;
+        let mean_p = bin.iter().map(|b| b.0).sum::<f64>() / n;
+        let safe = bin.iter().filter(|b| b.1).count() as f64 / n;
+        let _ = writeln!(
+            s,
+            "| {:.0}–{:.0} % | {} | {} | {} | {:+.0} points |",
+            100.0 * lo,
+            100.0 * hi,
+            bin.len(),
+            pct(mean_p),
+            pct(safe),
+            100.0 * (safe - mean_p)
         );
     }
     s.push('\n');
@@ -887,6 +927,8 @@ fn summary(args: &CampaignArgs, r: &[CaseResult], wall_s: f64) -> String {
     }
     let _ = writeln!(s, "## By weather\n\nCases feasible at the failure; the ground wind is the steady wind turned by the shear, at the runway landed on (else the one intended).\n");
     s.push_str(&by_weather(&reachable));
+    let _ = writeln!(s, "**Reliability of the verdict** (every case with an estimate: the probability of a safe landing the planner gave the site chosen at the failure, by decile, against the flown safe rate):\n");
+    s.push_str(&reliability(r));
     let switched = reachable.iter().filter(|c| c.switches > 0).count();
     let _ = writeln!(s, "**Site switches** (cases feasible at the failure; {switched} of {} switched at least once, {} switches in all):\n", reachable.len(), reachable.iter().map(|c| c.switches).sum::<usize>());
     s.push_str(&switches_by_turbulence(&reachable));

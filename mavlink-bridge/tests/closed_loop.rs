@@ -500,15 +500,31 @@ fn when_the_wind_turns_the_daemon_switches_site_and_lands() {
         );
     }
     // Given the far field chosen at the failure (reachable in the wind then),
-    assert_eq!(
-        event(&r, "site_selected").unwrap().detail["site"],
-        "far-field"
-    );
+    let sel = event(&r, "site_selected").unwrap();
+    assert_eq!(sel.detail["site"], "far-field");
+    // (every site's probability of a safe landing reported, in [0, 1])
+    let p = sel.detail["safe_probability"]
+        .as_f64()
+        .expect("a probability");
+    assert!((0.0..=1.0).contains(&p), "{p}");
+    assert!(sel.detail["sites"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|s| s["safe_probability"]
+            .as_f64()
+            .is_some_and(|p| (0.0..=1.0).contains(&p))));
     // when the wind turns on the way down, then a re-plan finds it
     // unreachable, the daemon switches, says why, and lands on the near strip.
     let sw = event(&r, "site_switched").expect("a site switch");
     assert_eq!(sw.detail["from"], "far-field");
     assert_eq!(sw.detail["to"], "east-strip");
+    // (on a persistent verdict, saying so)
+    let why = sw.detail["why"].as_str().unwrap();
+    assert!(
+        why.contains("re-plans running") || why.contains("decisive"),
+        "{why}"
+    );
     assert_eq!(
         r.report.outcome,
         masc::report::Outcome::Landed,

@@ -33,6 +33,26 @@ pub const SHORT_FINAL_AGL_M: f64 = 40.0;
 /// speed: then the nose may go down as far as the envelope allows.
 pub const NOSE_DOWN_FREE_BELOW_STALL: f64 = 1.25;
 
+/// The flare's hold-off band, m/s: the pitch limit is the hold-off pitch
+/// this far above the hold-off airspeed and the flare pitch at it.
+pub const HOLDOFF_BAND_MPS: f64 = 3.0;
+
+/// The highest pitch the flare may ask for at `airspeed_mps`: while there
+/// is speed to spend, up to the hold-off pitch, so a downdraft in the flare
+/// is met by raising the nose and holding the sink (JSBSim's c172p, flare
+/// limited to 4°: touchdowns at 33–35 m/s, 1.4 × stall, 14 of a campaign's
+/// runway contacts above 2.5 m/s); as the speed comes down to the hold-off
+/// airspeed (about 1.2 × stall), back to the flare pitch, never a stall.
+pub fn flare_pitch_limit_rad(c: &ControlConfig, airspeed_mps: f64) -> f64 {
+    let lo = c.flare_pitch_rad;
+    let hi = c.holdoff_pitch_rad.max(lo);
+    if !airspeed_mps.is_finite() {
+        return lo;
+    }
+    let k = ((airspeed_mps - c.holdoff_airspeed_mps) / HOLDOFF_BAND_MPS).clamp(0.0, 1.0);
+    lo + k * (hi - lo)
+}
+
 /// One saturated PI channel.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SaturatedPi {
@@ -115,6 +135,11 @@ pub struct ControlConfig {
     /// Pitch attitude at best glide, wings level (the feed-forward).
     pub glide_pitch_rad: f64,
     pub flare_pitch_rad: f64,
+    /// The flare's hold-off: the highest pitch while the airspeed is well
+    /// above `holdoff_airspeed_mps` (rad), falling to `flare_pitch_rad` as
+    /// it comes down to it.
+    pub holdoff_pitch_rad: f64,
+    pub holdoff_airspeed_mps: f64,
     pub stall_speed_mps: f64,
 }
 
@@ -249,7 +274,8 @@ impl PathFollower {
             self.speed.reset();
             let climb_err = g.climb_sp_mps.unwrap_or(climb_mps) - climb_mps;
             let pitch = c.glide_pitch_rad + self.flare.update(climb_err, dt_s);
-            let top = c.flare_pitch_rad.clamp(c.pitch_min_rad, c.pitch_max_rad);
+            let top =
+                flare_pitch_limit_rad(c, airspeed_mps).clamp(c.pitch_min_rad, c.pitch_max_rad);
             return AttitudeTarget {
                 roll_sp_rad: if bank.is_finite() { bank } else { 0.0 },
                 pitch_sp_rad: if pitch.is_finite() {
@@ -350,8 +376,55 @@ mod tests {
             pitch_max_rad: 0.3,
             glide_pitch_rad: -0.05,
             flare_pitch_rad: 0.1,
+            holdoff_pitch_rad: 0.1,
+            holdoff_airspeed_mps: 0.0,
             stall_speed_mps: 25.0,
         })
+    }
+
+    #[test]
+    fn in_a_downdraft_the_flare_holds_off_while_there_is_speed_and_never_below_it() {
+        // Given the c172p-like follower (flare pitch 4°, hold-off up to 9°
+        // down to 1.2 × a 25 m/s stall = 30 m/s),
+        let mut cfg = follower().cfg;
+        cfg.flare_pitch_rad = 4f64.to_radians();
+        cfg.holdoff_pitch_rad = 9f64.to_radians();
+        cfg.holdoff_airspeed_mps = 30.0;
+        let flare = GuidanceOutput {
+            phase: Phase::Flare,
+            climb_sp_mps: Some(-1.0),
+            height_agl_m: 3.0,
+            airspeed_sp_mps: 28.0,
+            ..cruise(0.0)
+        };
+        // when a 2 m/s downdraft has it sinking at 3 m/s for two seconds
+        // against the flare law's 1 m/s,
+        let pitch_after = |airspeed_mps: f64| {
+            let mut f = PathFollower::new(cfg);
+            let mut t = AttitudeTarget {
+                roll_sp_rad: 0.0,
+                pitch_sp_rad: 0.0,
+                airspeed_sp_mps: 0.0,
+            };
+            for _ in 0..40 {
+                t = f.update(&flare, 0.0, airspeed_mps, -3.0, 0.05);
+            }
+            t.pitch_sp_rad.to_degrees()
+        };
+        // then at 1.4 × stall the nose comes up past the flare pitch, to
+        // the hold-off's 9° at most,
+        let fast = pitch_after(35.0);
+        assert!(fast > 4.5 && fast <= 9.0 + 1e-9, "{fast}");
+        // and at the hold-off airspeed it stays at the flare pitch: the
+        // hold-off never trades the last of the speed for a stall.
+        let slow = pitch_after(30.0);
+        assert!((slow - 4.0).abs() < 1e-9, "{slow}");
+        // In between, in between.
+        let mid = pitch_after(31.5);
+        assert!(mid > slow && mid < fast, "{mid}");
+        // A profile without a hold-off keeps the flare pitch as the limit.
+        cfg.holdoff_pitch_rad = cfg.flare_pitch_rad;
+        assert!((flare_pitch_limit_rad(&cfg, 40.0) - cfg.flare_pitch_rad).abs() < 1e-12);
     }
 
     fn cruise(course_sp_rad: f64) -> GuidanceOutput {

@@ -63,7 +63,13 @@ impl GlideContext {
                 .turbulence_sink_pct_per_mps
                 .unwrap_or(0.0),
         );
-        let setup = Setup::engine_out(params, profile, origin.alt_m).in_rough_air(sink_factor);
+        let setup = Setup::engine_out(params, profile, origin.alt_m)
+            .in_rough_air(sink_factor)
+            .with_vertical_air(
+                air_roughness_mps,
+                params.planner.vertical_air_per_roughness,
+                params.planner.vertical_air_min_mps,
+            );
         Some(Self {
             setup,
             frame,

@@ -491,7 +491,7 @@ impl Executive {
             .plan
             .evaluations
             .iter()
-            .map(|e| json!({ "site": e.site, "feasible": e.feasible, "landing_time_s": e.landing_time_s, "arrival_margin_m": e.arrival_margin_m, "reason": e.reason, "wind_success_frac": e.wind_success_frac, "tailwind_kts": e.tailwind_kts, "crosswind_kts": e.crosswind_kts, "within_wind_limits": e.within_wind_limits }))
+            .map(|e| json!({ "site": e.site, "feasible": e.feasible, "landing_time_s": e.landing_time_s, "arrival_margin_m": e.arrival_margin_m, "reason": e.reason, "safe_probability": e.safe_probability, "tailwind_kts": e.tailwind_kts, "crosswind_kts": e.crosswind_kts, "within_wind_limits": e.within_wind_limits }))
             .collect();
         match self.stage {
             Stage::Planning => {
@@ -510,6 +510,7 @@ impl Executive {
                     json!({
                         "site": e.site,
                         "feasible": e.feasible,
+                        "safe_probability": e.safe_probability,
                         "why": why,
                         "predicted_landing_time_s": e.landing_time_s,
                         "predicted_touchdown_t_s": e.landing_time_s.map(|t| t + r.start.t_s),
@@ -1193,7 +1194,7 @@ fn miss_m(e: &SiteEvaluation, min_margin_m: f64) -> f64 {
         // A crabbed touchdown is survivable: ranked like a thin margin.
         Some(I::CrosswindTooStrong { crab_deg }) => crab_deg.abs(),
         // Lands in the estimate, not in every sample around it.
-        Some(I::NotRobust { wind_success_frac }) => min_margin_m * (1.0 - wind_success_frac),
+        Some(I::NotRobust { safe_probability }) => min_margin_m * (1.0 - safe_probability),
         Some(I::EnvelopeViolated { .. }) | Some(I::Timeout { .. }) => f64::INFINITY,
     }
 }

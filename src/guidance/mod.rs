@@ -89,6 +89,9 @@ pub struct GuidanceConfig {
     /// with speed, so turbulence and sink it did not predict leave it on the
     /// glide path instead of short of the runway.
     pub final_slope_margin_frac: f64,
+    /// Largest course offset of the S-turns that fly off height on the
+    /// final when above its path, rad (0: none).
+    pub s_turn_max_rad: f64,
 }
 
 /// Why guidance fell back: raised, never fatal.
@@ -125,8 +128,19 @@ pub struct LandingGeometry {
     /// z_a: height (above the origin) at U' for the half turn and the
     /// shortest final, from the glide model and the wind along the runway.
     pub cutoff_height_m: f64,
-    /// Height lost per metre of ground track on the final, in this wind.
+    /// Height lost per metre of ground track on the final, in this wind,
+    /// as planned (the still-air glide's, steeper by the slope margin)...
     pub final_slope: f64,
+    /// ... except over its last `short_final_m`, where S-turns no longer
+    /// fly off a surplus: steeper only by what speed alone flies off
+    /// ([`SPEED_ONLY_MARGIN_FRAC`], or the margin if smaller).
+    pub short_final_slope: f64,
+    pub short_final_m: f64,
+    /// The margins of those two slopes over the still-air glide's (the
+    /// live path on the final is re-derived from them in the wind of the
+    /// moment).
+    pub final_margin_frac: f64,
+    pub short_final_margin_frac: f64,
     /// ... on the downwind leg.
     pub downwind_slope: f64,
     /// ... while loitering (or in the half turn).
@@ -185,7 +199,8 @@ impl LandingGeometry {
         let (vg_down, clamped_down) = ground_speed_along(-runway.dir(), v_tas_low, wind);
         flags.cannot_align = clamped || clamped_down;
         let glide_slope = sink_low / vg_final;
-        let final_slope = glide_slope * (1.0 + cfg.final_slope_margin_frac.max(0.0));
+        let margin = cfg.final_slope_margin_frac.max(0.0);
+        let final_slope = glide_slope * (1.0 + margin);
         let downwind_slope = sink_low / vg_down;
 
         // The exponential flare floats past the glide path's ground point: aim
@@ -199,6 +214,16 @@ impl LandingGeometry {
         let aim = runway.threshold_ne_m + aim_along * runway.dir();
 
         let final_length_m = cfg.final_length_turn_radii * radius;
+        // With S-turns, the plan's margin is carried down to where they stop.
+        let (short_final_m, short_margin) = if cfg.s_turn_max_rad > 0.0 {
+            (
+                S_TURN_STOP_TURN_RADII * radius,
+                margin.min(SPEED_ONLY_MARGIN_FRAC),
+            )
+        } else {
+            (0.0, margin)
+        };
+        let short_final_slope = glide_slope * (1.0 + short_margin);
         let approach_start = aim - final_length_m * runway.dir();
         // Leave the circle on the tangent that joins the final: the centre is
         // one radius beside the approach start, on the side of the aircraft.
@@ -210,9 +235,10 @@ impl LandingGeometry {
         let loiter_bank = (v_tas_here * v_tas_here / (G_MPS2 * radius)).atan();
         let loiter_slope = glider.sink_tas_mps(v_eas, loiter_bank, h_loiter) / v_tas_here;
         // z_a from the glide model, not a constant: half a turn and L₀.
-        let cutoff_height_m = runway.height_m
-            + final_length_m * final_slope
-            + std::f64::consts::PI * radius * loiter_slope;
+        let final_height_m = short_final_m.min(final_length_m) * short_final_slope
+            + (final_length_m - short_final_m).max(0.0) * final_slope;
+        let cutoff_height_m =
+            runway.height_m + final_height_m + std::f64::consts::PI * radius * loiter_slope;
         Self {
             runway,
             aim_ne_m: aim,
@@ -223,6 +249,10 @@ impl LandingGeometry {
             turn_sign,
             cutoff_height_m,
             final_slope,
+            short_final_slope,
+            short_final_m,
+            final_margin_frac: margin,
+            short_final_margin_frac: short_margin,
             downwind_slope,
             loiter_slope,
             final_length_m,
@@ -270,6 +300,27 @@ impl LandingGeometry {
             .unwrap_or(c)
     }
 
+    /// The planned path's height above the runway `to_go_m` before the aim
+    /// point along the final (its last `short_final_m` at the short-final
+    /// slope, the rest at the final slope).
+    pub fn final_path_height_m(&self, to_go_m: f64) -> f64 {
+        let to_go = to_go_m.max(0.0);
+        to_go.min(self.short_final_m) * self.short_final_slope
+            + (to_go - self.short_final_m).max(0.0) * self.final_slope
+    }
+
+    /// [`LandingGeometry::final_path_height_m`] for the still-air glide
+    /// slope `glide_slope` of the moment (the wind has changed since the
+    /// pattern was placed: a path kept at the slopes of then was a
+    /// tailwind's 20 % too steep, and the S-turns flew the aircraft down to
+    /// it and 230 m long).
+    pub fn final_path_height_now_m(&self, to_go_m: f64, glide_slope: f64) -> f64 {
+        let to_go = to_go_m.max(0.0);
+        glide_slope
+            * (to_go.min(self.short_final_m) * (1.0 + self.short_final_margin_frac)
+                + (to_go - self.short_final_m).max(0.0) * (1.0 + self.final_margin_frac))
+    }
+
     /// Arc from `p` to the downwind start U' on the loiter circle.
     pub fn arc_to_downwind(&self, p: Vector2<f64>) -> f64 {
         self.arc(self.loiter_center_ne_m, p, self.downwind_start_ne_m)
@@ -300,7 +351,7 @@ impl LandingGeometry {
     /// with slope `slope` on the way to U.
     pub fn height_needed_direct(&self, p: Vector2<f64>, slope: f64) -> f64 {
         self.runway.height_m
-            + self.final_length_m * self.final_slope
+            + self.final_path_height_m(self.final_length_m)
             + (p - self.approach_start_ne_m).norm() * slope
     }
 }
@@ -370,12 +421,50 @@ pub struct Guidance {
     /// The leg's length then follows the height actually lost on it (see
     /// [`Guidance::downwind_length_m`]).
     downwind_entry: Option<(f64, f64)>,
+    /// The side the S-turns on the final are heading to: +1 right, −1 left.
+    weave_sign: f64,
 }
 
 /// The downwind leg never grows past its planned length by more than this,
 /// m: the energy correction lengthens a leg when the air rose, within reach
 /// of the runway.
 const DOWNWIND_STRETCH_MAX_M: f64 = 3000.0;
+/// The share of the height rising air gives on the downwind leg that
+/// lengthens it (with S-turns to fly off the rest on the final).
+const DOWNWIND_GAIN_SPENT_FRAC: f64 = 0.5;
+
+/// S-turns on the final: above the final's path by this much, m, they
+/// begin; by [`S_TURN_FULL_M`] more, the course offset is the largest.
+/// Speed alone (up to 1.3 × best glide) steepens the c172p's glide by only
+/// about 15 % (the polar's drag rises slowly); a 45° offset lengthens the
+/// track over the ground by 41 %. Together they fly off the surplus a
+/// rough-air margin plans in when the air does not sink after all.
+pub const S_TURN_START_M: f64 = 2.0;
+/// A proportional band this narrow keeps the aircraft within a few metres
+/// of the path while it weaves: with 30 m it rode 30 m above it, landed
+/// long in fast time, and the planner's downwind trim then spent the
+/// margin the path was meant to carry.
+pub const S_TURN_FULL_M: f64 = 10.0;
+/// What speed alone (up to 1.3 × best glide) flies off, as a margin on the
+/// final's slope: the c172p's glide steepens by about 15 % there.
+pub const SPEED_ONLY_MARGIN_FRAC: f64 = 0.1;
+/// The S-turns reverse this many turn radii beside the centreline...
+pub const S_TURN_HALF_WIDTH_TURN_RADII: f64 = 0.5;
+/// ... and stop this many turn radii before the aim point, so that the
+/// aircraft is back on the centreline and wings level well before the
+/// flare (the carrot brings it back from half a radius off within about
+/// two).
+pub const S_TURN_STOP_TURN_RADII: f64 = 3.0;
+
+/// The height S-turns (and speed) can fly off, as a fraction of the
+/// final's height over the part they are flown on: a 45° offset alone
+/// lengthens the track by 41 %; the margin is for the reversals.
+pub const S_TURN_CAPACITY_FRAC: f64 = 0.35;
+/// A straight-in is flown from within this many turn radii of the extended
+/// centreline...
+pub const STRAIGHT_IN_CROSS_TURN_RADII: f64 = 1.0;
+/// ... heading within this of the runway's, rad (45°).
+pub const STRAIGHT_IN_COURSE_RAD: f64 = std::f64::consts::FRAC_PI_4;
 
 /// Airspeed schedule: best glide, plus half the headwind (speed to fly for
 /// range), within [V*, 1.3 V*].
@@ -411,6 +500,7 @@ impl Guidance {
             margin_m: None,
             downwind_trim_m: 0.0,
             downwind_entry: None,
+            weave_sign: 1.0,
         }
     }
 
@@ -430,7 +520,19 @@ impl Guidance {
         };
         let expected = h_0 - (along_m - along_0).max(0.0) * g.downwind_slope;
         let per_m = g.downwind_slope + g.final_slope;
-        let corrected = planned_m + (h_energy_m - expected) / per_m.max(1e-3);
+        // Height lost is bought back in full; height gained is spent only
+        // in part, the rest carried to the final as reserve (its S-turns fly
+        // it off if the air stays kind). Rising air on the downwind leg
+        // says nothing of the base and final: on JSBSim a leg lengthened by
+        // +1…+2 m/s of rising air met −1 m/s on a 90 s final and landed
+        // 190 m short.
+        let excess_m = h_energy_m - expected;
+        let excess_m = if excess_m > 0.0 && self.cfg.s_turn_max_rad > 0.0 {
+            DOWNWIND_GAIN_SPENT_FRAC * excess_m
+        } else {
+            excess_m
+        };
+        let corrected = planned_m + excess_m / per_m.max(1e-3);
         if corrected.is_finite() {
             corrected.clamp(0.0, planned_m + DOWNWIND_STRETCH_MAX_M)
         } else {
@@ -502,6 +604,62 @@ impl Guidance {
         (0.0..=0.5 * g.final_length_m).contains(&along) && cross.abs() <= 2.0 * g.loiter_radius_m
     }
 
+    /// Where a straight-in final begins for an aircraft at `p` flying
+    /// `course_rad` with `surplus_m` of height over the direct approach:
+    /// the point of the extended centreline abeam of it, when it is there
+    /// already (at or before U, within [`STRAIGHT_IN_CROSS_TURN_RADII`] of
+    /// the line, heading within [`STRAIGHT_IN_COURSE_RAD`] of the runway's)
+    /// and the surplus is within what the final's S-turns can fly off
+    /// ([`S_TURN_CAPACITY_FRAC`] of the height of its part before they
+    /// stop). Else `None`: the loiter circle beside U takes the surplus.
+    /// Why: flown to the circle, an aircraft arriving along the centreline
+    /// turned away from the runway at U and cut back across (trial 1's
+    /// glider 5 km out on the centreline, 150 m high: 586 m short).
+    fn straight_in(
+        &self,
+        p: Vector2<f64>,
+        course_rad: f64,
+        surplus_m: f64,
+    ) -> Option<Vector2<f64>> {
+        let g = &self.geometry;
+        let rel = p - g.aim_ne_m;
+        let along = rel.dot(&g.runway_dir);
+        let cross = rel.dot(&g.runway_right);
+        let to_go = -along;
+        let aligned = to_go >= g.final_length_m
+            && cross.abs() <= STRAIGHT_IN_CROSS_TURN_RADII * g.loiter_radius_m
+            && wrap_pi(course_rad - g.runway.heading_rad).abs() <= STRAIGHT_IN_COURSE_RAD;
+        if !aligned || self.cfg.s_turn_max_rad <= 0.0 {
+            return None;
+        }
+        let weave_m = (to_go - S_TURN_STOP_TURN_RADII * g.loiter_radius_m).max(0.0);
+        let capacity_m = S_TURN_CAPACITY_FRAC * weave_m * g.final_slope;
+        (surplus_m <= capacity_m).then(|| g.aim_ne_m + along * g.runway_dir)
+    }
+
+    /// The course of the S-turns on the final when `high_m` above its path
+    /// with `to_go_m` to the aim point; `None` when none are flown (not
+    /// high enough, too close, or turned off). The offset grows with the
+    /// height to fly off; the turn reverses half a turn radius beside the
+    /// centreline.
+    fn s_turn_course(&mut self, p: Vector2<f64>, high_m: f64, to_go_m: f64) -> Option<f64> {
+        let g = &self.geometry;
+        let max = self.cfg.s_turn_max_rad;
+        if max <= 0.0
+            || high_m <= S_TURN_START_M
+            || to_go_m <= S_TURN_STOP_TURN_RADII * g.loiter_radius_m
+        {
+            return None;
+        }
+        let cross = (p - g.aim_ne_m).dot(&g.runway_right);
+        let half_width = S_TURN_HALF_WIDTH_TURN_RADII * g.loiter_radius_m;
+        if self.weave_sign * cross >= half_width {
+            self.weave_sign = -self.weave_sign;
+        }
+        let offset = max * ((high_m - S_TURN_START_M) / S_TURN_FULL_M).clamp(0.0, 1.0);
+        Some(wrap_2pi(g.runway.heading_rad + self.weave_sign * offset))
+    }
+
     /// One guidance step from the aircraft state and the wind estimate.
     pub fn update(
         &mut self,
@@ -571,6 +729,13 @@ impl Guidance {
                 // Too low for a pattern: straight for the final.
                 self.margin_m.get_or_insert(h_energy - need_direct);
                 self.start_direct_final(p);
+            } else if let Some(start) = self.straight_in(p, s.course_rad(), h_energy - need_direct)
+            {
+                // On the extended centreline with a surplus the final's
+                // S-turns can fly off: a straight-in, not a circle beside it.
+                self.margin_m.get_or_insert(h_energy - need_direct);
+                self.phase = Phase::Approach;
+                self.leg = Leg::Final { start_ne_m: start };
             } else if near_circle {
                 self.margin_m
                     .get_or_insert(h_energy - g.height_needed_on_circle(p));
@@ -714,17 +879,27 @@ impl Guidance {
                     (c, 0.0, speed_to_fly(glider, &c, p, wind), to_go)
                 }
                 (_, Leg::Final { start_ne_m }) => {
-                    let c = carrot::line(p, start_ne_m, g.aim_ne_m, self.cfg.lookahead_m);
+                    let mut c = carrot::line(p, start_ne_m, g.aim_ne_m, self.cfg.lookahead_m);
                     let to_go = to_aim_along.max(0.0);
                     // Above the glide path fly faster (a steeper glide); below it,
                     // best glide is all there is.
-                    let high_m = h - (g.runway.height_m + to_go * g.final_slope);
+                    let glide_slope_now = {
+                        let (vg, _) = ground_speed_along(dir, v_tas, wind);
+                        glider.sink_eas_mps(glider.best_glide_mps, 0.0) * k_tas / vg
+                    };
+                    let high_m =
+                        h - (g.runway.height_m + g.final_path_height_now_m(to_go, glide_slope_now));
                     let v = if self.phase == Phase::Flare {
                         glider.touchdown_airspeed_mps
                     } else {
                         (speed_to_fly(glider, &c, p, wind) + 0.05 * high_m.max(0.0))
                             .min(1.3 * glider.best_glide_mps)
                     };
+                    if self.phase != Phase::Flare {
+                        if let Some(course) = self.s_turn_course(p, high_m, to_go) {
+                            c.course_sp_rad = course;
+                        }
+                    }
                     (c, 0.0, v, to_go)
                 }
             };

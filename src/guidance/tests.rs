@@ -18,6 +18,7 @@ fn cfg() -> GuidanceConfig {
         final_length_turn_radii: 5.0,
         touchdown_frac: 0.25,
         final_slope_margin_frac: 0.0,
+        s_turn_max_rad: 0.0,
     }
 }
 

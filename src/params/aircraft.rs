@@ -334,6 +334,19 @@ pub struct Flare {
     pub flare_height_m: f64,
     pub flare_pitch_deg: f64,
     pub touchdown_airspeed_mps: f64,
+    /// The hold-off: while the airspeed is above `holdoff_airspeed_over_stall`
+    /// × stall, the flare may raise the nose up to this, deg, to hold the
+    /// sink rate its law asks for (a downdraft in the flare); absent, the
+    /// flare pitch is the limit (no hold-off).
+    #[serde(default)]
+    pub holdoff_pitch_deg: Option<f64>,
+    /// The airspeed the hold-off bleeds towards, as a multiple of stall.
+    #[serde(default = "default_holdoff_airspeed_over_stall")]
+    pub holdoff_airspeed_over_stall: f64,
+}
+
+fn default_holdoff_airspeed_over_stall() -> f64 {
+    1.2
 }
 
 /// What the airframe survives at touchdown (the bridge's "crashed" test).
@@ -622,6 +635,16 @@ impl AircraftProfile {
             "m/s",
             2.0,
             100.0,
+        );
+        if let Some(h) = f.holdoff_pitch_deg {
+            c.range("flare.holdoff_pitch_deg", h, "deg", f.flare_pitch_deg, 20.0);
+        }
+        c.range(
+            "flare.holdoff_airspeed_over_stall",
+            f.holdoff_airspeed_over_stall,
+            "",
+            1.05,
+            1.6,
         );
 
         let t = &self.touchdown;

@@ -120,6 +120,7 @@ pub struct GuidanceParams {
     pub final_length_turn_radii: f64,
     pub touchdown_frac: f64,
     pub final_slope_margin_frac: f64,
+    pub s_turn_max_deg: f64,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -150,7 +151,10 @@ pub struct PlannerParams {
     pub max_glide_time_s: f64,
     pub selection: SiteSelection,
     pub wind_samples: u32,
-    pub min_wind_success_frac: f64,
+    pub min_safe_probability: f64,
+    pub vertical_air_per_roughness: f64,
+    pub vertical_air_min_mps: f64,
+    pub risk_weight_s: f64,
     /// Ranking: seconds of landing time one knot of ground-level tailwind
     /// at the runway costs (a knot of headwind earns as much).
     pub tailwind_weight_s_per_kt: f64,
@@ -521,6 +525,13 @@ impl DaemonParams {
             0.5,
         );
         c.range(
+            "guidance.s_turn_max_deg",
+            g.s_turn_max_deg,
+            "deg",
+            0.0,
+            60.0,
+        );
+        c.range(
             "guidance.phase_hysteresis_m",
             g.phase_hysteresis_m,
             "m",
@@ -612,12 +623,27 @@ impl DaemonParams {
         );
         c.range_int("planner.wind_samples", p.wind_samples.into(), "", 1, 256);
         c.range(
-            "planner.min_wind_success_frac",
-            p.min_wind_success_frac,
+            "planner.min_safe_probability",
+            p.min_safe_probability,
             "",
             0.0,
             1.0,
         );
+        c.range(
+            "planner.vertical_air_per_roughness",
+            p.vertical_air_per_roughness,
+            "m/s per m/s",
+            0.0,
+            3.0,
+        );
+        c.range(
+            "planner.vertical_air_min_mps",
+            p.vertical_air_min_mps,
+            "m/s",
+            0.0,
+            3.0,
+        );
+        c.range("planner.risk_weight_s", p.risk_weight_s, "s", 0.0, 3600.0);
         c.range(
             "planner.tailwind_weight_s_per_kt",
             p.tailwind_weight_s_per_kt,

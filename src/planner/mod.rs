@@ -372,7 +372,9 @@ impl FastTime {
                 });
                 break;
             }
-            if verdict_only && refused_whatever_follows(setup, flight, guidance.margin_m()) {
+            // A sample, which only has to say "lands safely" or "does not",
+            // stops once the envelope is left: nothing after undoes it.
+            if verdict_only && envelope_left(setup, flight).is_some() {
                 break;
             }
         }
@@ -430,10 +432,10 @@ pub enum Infeasible {
     CrosswindTooStrong {
         crab_deg: f64,
     },
-    /// Lands in the estimated wind, but in too few of the wind samples
-    /// around it.
+    /// Lands in the estimated wind, but the estimated probability of a safe
+    /// landing is below `planner.min_safe_probability`.
     NotRobust {
-        wind_success_frac: f64,
+        safe_probability: f64,
     },
     Timeout {
         after_s: f64,
@@ -451,10 +453,10 @@ impl std::fmt::Display for Infeasible {
                 write!(f, "cannot align: {cross_m:+.0} m off the centreline")
             }
             Infeasible::EnvelopeViolated { what } => write!(f, "envelope violated: {what}"),
-            Infeasible::NotRobust { wind_success_frac } => write!(
+            Infeasible::NotRobust { safe_probability } => write!(
                 f,
-                "lands in only {:.0} % of the wind samples",
-                100.0 * wind_success_frac
+                "lands safely in only {:.0} % of the wind samples",
+                100.0 * safe_probability
             ),
             Infeasible::CrosswindTooStrong { crab_deg } => {
                 write!(f, "crosswind: {crab_deg:+.0}° of crab at touchdown")
@@ -532,10 +534,18 @@ fn margin_too_small(setup: &Setup, margin_m: Option<f64>) -> Option<Infeasible> 
     })
 }
 
-/// [`judge`] will refuse `flight` whatever it does from here: a wind
-/// sample, which only has to say "lands" or "does not", stops there.
-fn refused_whatever_follows(setup: &Setup, flight: &Flight, margin_m: Option<f64>) -> bool {
-    margin_too_small(setup, margin_m).is_some() || envelope_left(setup, flight).is_some()
+/// Whether a sample's flight lands safely: on the runway (anywhere along
+/// it, within its width) without leaving the envelope. The planning
+/// criteria (the first part of the runway, the arrival margin, the crab)
+/// are the nominal flight's; a sample asks only what the campaign's
+/// `judge::safe` asks of a landing.
+pub fn lands_safely(setup: &Setup, flight: &Flight, runway: &Runway) -> bool {
+    let Some(td) = flight.touchdown else {
+        return false;
+    };
+    envelope_left(setup, flight).is_none()
+        && (0.0..=runway.length_m).contains(&td.along_m)
+        && td.cross_m.abs() <= runway.width_m / 2.0
 }
 
 /// A site to evaluate: its runway and ranking cost.
@@ -604,8 +614,10 @@ pub struct SiteEvaluation {
     pub landing_time_s: Option<f64>,
     pub arrival_margin_m: Option<f64>,
     pub touchdown: Option<Touchdown>,
-    /// Fraction of the wind samples around the estimate that also land.
-    pub wind_success_frac: Option<f64>,
+    /// The estimated probability of a safe landing: the share of the
+    /// flights in the wind and vertical-air samples around the estimate
+    /// that land on the runway within the envelope (`None` with one sample).
+    pub safe_probability: Option<f64>,
     /// The downwind trim the fast-time flight was flown with (see
     /// [`trimmed_flight`]); the glide flown online takes it over.
     pub downwind_trim_m: f64,
@@ -682,12 +694,13 @@ fn fly_steady_pattern(
     start: &GliderState,
     pattern: &Pattern,
     wind: [f64; 2],
+    up_mps_at_height: impl Fn(f64) -> f64,
     max_s: f64,
     record_every_s: f64,
 ) -> Flight {
-    let mut plant = move |_, _, _| WindSample {
+    let mut plant = move |_, h: f64, _| WindSample {
         ne_mps: wind,
-        up_mps: 0.0,
+        up_mps: up_mps_at_height(h),
     };
     let mut fast = FastTime::new(
         setup,
@@ -797,15 +810,20 @@ pub fn evaluate_from(
         .unwrap_or_else(|| Pattern::fresh(setup, start, c.runway, wind));
     let (pattern, flight) = trimmed_flight(setup, start, pattern, wind);
     let verdict = judge(setup, &flight, &c.runway);
-    let wind_success_frac = (setup.wind_samples > 1).then(|| {
+    let safe_probability = (setup.wind_samples > 1).then(|| {
         let mut sampler = setup.clone();
         sampler.step_s = setup.step_s * SAMPLE_STEP_FACTOR;
-        // In another wind the touchdown moves along: a sample counts if it
-        // lands anywhere on the runway; the usable part is the nominal
-        // flight's test.
-        sampler.touchdown_max_frac = 1.0;
+        // Below the height the pattern's base and final begin at, a
+        // sample's vertical air acts: above it, the loiter and the downwind
+        // leg absorb what the air takes (they follow the height).
+        let geometry = &pattern.guidance.geometry;
+        let approach_top_m = geometry.cutoff_height_m;
         let ok = wind_samples(wind, setup.wind_samples)
-            .filter(|w| {
+            .zip(vertical_air_samples(
+                setup.vertical_air_sigma_mps,
+                setup.wind_samples,
+            ))
+            .filter(|(w, up)| {
                 if beyond_reach(setup, start, *w, &c.runway) {
                     return false;
                 }
@@ -814,20 +832,23 @@ pub fn evaluate_from(
                     start,
                     &pattern,
                     *w,
+                    |h| if h <= approach_top_m { *up } else { 0.0 },
                     setup.max_glide_time_s,
                     f64::INFINITY,
                 );
-                judge(&sampler, &f, &c.runway).is_none()
+                lands_safely(&sampler, &f, &c.runway)
             })
             .count();
         ok as f64 / setup.wind_samples as f64
     });
-    // Robust feasibility: the nominal flight lands, and so do enough of the
-    // flights in the wind samples around the estimate (the estimate is not
-    // the wind the aircraft will meet on the way down).
-    let verdict = match (verdict, wind_success_frac) {
-        (None, Some(f)) if f < setup.min_wind_success_frac => Some(Infeasible::NotRobust {
-            wind_success_frac: f,
+    // Feasible: the nominal flight lands within every planning criterion,
+    // and the estimated probability of a safe landing — the share of the
+    // flights in the wind and vertical-air samples around the estimate that
+    // land on the runway within the envelope — reaches the minimum (the
+    // estimate is not the air the aircraft will meet on the way down).
+    let verdict = match (verdict, safe_probability) {
+        (None, Some(p)) if p < setup.min_safe_probability => Some(Infeasible::NotRobust {
+            safe_probability: p,
         }),
         (v, _) => v,
     };
@@ -845,7 +866,7 @@ pub fn evaluate_from(
         landing_time_s: flight.touchdown.map(|t| t.t_s - start.t_s),
         arrival_margin_m: flight.margin_m,
         touchdown: flight.touchdown,
-        wind_success_frac,
+        safe_probability,
         downwind_trim_m: pattern.guidance.downwind_trim_m(),
         compute_time_s: t0.elapsed().as_secs_f64(),
         flight,
@@ -912,6 +933,38 @@ pub fn wind_samples(wind: [f64; 2], k: u32) -> impl Iterator<Item = [f64; 2]> {
     })
 }
 
+/// Deterministic vertical-air samples, m/s (up positive), one per wind
+/// sample: the normal quantiles at (j + ½)/k of standard deviation
+/// `sigma_mps`, stratified so that any k has zero mean, in the order of a
+/// van der Corput sequence of base 3 (the wind samples use base 2 and the
+/// golden ratio, so the two do not line up). All zero for `sigma_mps` 0.
+pub fn vertical_air_samples(sigma_mps: f64, k: u32) -> impl Iterator<Item = f64> {
+    let sigma = if sigma_mps.is_finite() {
+        sigma_mps.max(0.0)
+    } else {
+        0.0
+    };
+    let vdc3 = |i: u32| {
+        let (mut n, mut f, mut u) = (i + 1, 1.0 / 3.0, 0.0);
+        while n > 0 {
+            u += f * f64::from(n % 3);
+            n /= 3;
+            f /= 3.0;
+        }
+        u
+    };
+    // Sample i takes the stratum of its rank in the sequence.
+    let mut order: Vec<u32> = (0..k).collect();
+    order.sort_by(|&a, &b| vdc3(a).total_cmp(&vdc3(b)));
+    let mut rank = vec![0u32; k as usize];
+    for (j, &i) in order.iter().enumerate() {
+        rank[i as usize] = j as u32;
+    }
+    rank.into_iter().map(move |j| {
+        sigma * crate::units::normal_quantile((f64::from(j) + 0.5) / f64::from(k.max(1)))
+    })
+}
+
 /// Evaluates every site in parallel and ranks the feasible ones.
 pub fn plan(setup: &Setup, start: &GliderState, wind: [f64; 2], candidates: &[Candidate]) -> Plan {
     plan_continuing(setup, start, wind, candidates, None)
@@ -961,8 +1014,9 @@ pub fn runway_wind_kts(wind_ne_mps: [f64; 2], heading_rad: f64) -> (f64, f64) {
 /// rule (shortest landing time plus the site's cost, or largest margin),
 /// with the runway's wind weighed as a pilot weighs it: every knot of
 /// tailwind and of crosswind costs `runway_wind`'s seconds (a headwind earns
-/// them), and a runway beyond the wind limits only competes when no feasible
-/// allowed runway is within them.
+/// them), as does every unit of probability of a safe landing short of 1
+/// (`risk_weight_s`), and a runway beyond the wind limits only competes when
+/// no feasible allowed runway is within them.
 pub fn rank(
     setup: &Setup,
     evaluations: &[SiteEvaluation],
@@ -974,7 +1028,8 @@ pub fn rank(
         let e = &evaluations[i];
         let cost_s = candidates.get(i).map_or(0.0, |c| c.cost_s);
         let wind_s = rule.tailwind_weight_s_per_kt * e.tailwind_kts
-            + rule.crosswind_weight_s_per_kt * e.crosswind_kts;
+            + rule.crosswind_weight_s_per_kt * e.crosswind_kts
+            + rule.risk_weight_s * (1.0 - e.safe_probability.unwrap_or(1.0));
         match setup.selection {
             SiteSelection::ShortestTime => {
                 e.landing_time_s.unwrap_or(f64::INFINITY) + cost_s + wind_s

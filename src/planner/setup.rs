@@ -34,9 +34,12 @@ pub struct Setup {
     /// Track decimation for reports and plots, s.
     pub record_every_s: f64,
     pub min_airspeed_frac_of_stall: f64,
-    /// A site is feasible only if at least this share of the wind samples
-    /// around the estimate also land.
-    pub min_wind_success_frac: f64,
+    /// A site is feasible only if its estimated probability of a safe
+    /// landing (`SiteEvaluation::safe_probability`) is at least this.
+    pub min_safe_probability: f64,
+    /// σ of the vertical air the samples meet on the base and the final,
+    /// m/s (0: still air; set by [`Setup::with_vertical_air`]).
+    pub vertical_air_sigma_mps: f64,
     /// Largest crab at touchdown (the profile's), rad.
     pub crab_max_rad: f64,
     /// How the ground-level wind at a runway weighs in the ranking.
@@ -52,6 +55,9 @@ pub struct RunwayWindRule {
     pub tailwind_max_kts: f64,
     pub tailwind_weight_s_per_kt: f64,
     pub crosswind_weight_s_per_kt: f64,
+    /// Seconds of landing time a unit of probability of a safe landing
+    /// below 1 costs (`planner.risk_weight_s`).
+    pub risk_weight_s: f64,
 }
 
 impl Setup {
@@ -87,6 +93,7 @@ impl Setup {
                 final_length_turn_radii: p.guidance.final_length_turn_radii,
                 touchdown_frac: p.guidance.touchdown_frac,
                 final_slope_margin_frac: p.guidance.final_slope_margin_frac,
+                s_turn_max_rad: p.guidance.s_turn_max_deg.to_radians(),
             },
             control: ControlConfig {
                 course_kp: p.control.course_kp_rad_per_rad,
@@ -99,6 +106,13 @@ impl Setup {
                 pitch_max_rad,
                 glide_pitch_rad: profile.engine_out.best_glide_pitch_deg.to_radians(),
                 flare_pitch_rad: profile.flare.flare_pitch_deg.to_radians(),
+                holdoff_pitch_rad: profile
+                    .flare
+                    .holdoff_pitch_deg
+                    .unwrap_or(profile.flare.flare_pitch_deg)
+                    .to_radians(),
+                holdoff_airspeed_mps: profile.flare.holdoff_airspeed_over_stall
+                    * profile.engine_out.stall_speed_mps,
                 stall_speed_mps: glider.stall_speed_mps,
             },
             glider,
@@ -111,13 +125,15 @@ impl Setup {
             wind_samples: p.planner.wind_samples,
             record_every_s: 1.0,
             min_airspeed_frac_of_stall: MIN_AIRSPEED_OVER_STALL,
-            min_wind_success_frac: p.planner.min_wind_success_frac,
+            min_safe_probability: p.planner.min_safe_probability,
+            vertical_air_sigma_mps: 0.0,
             crab_max_rad: profile.touchdown.crab_max_deg.to_radians(),
             runway_wind: RunwayWindRule {
                 crosswind_max_kts: profile.touchdown.crosswind_max_kts,
                 tailwind_max_kts: profile.touchdown.tailwind_max_kts,
                 tailwind_weight_s_per_kt: p.planner.tailwind_weight_s_per_kt,
                 crosswind_weight_s_per_kt: p.planner.crosswind_weight_s_per_kt,
+                risk_weight_s: p.planner.risk_weight_s,
             },
         }
     }
@@ -133,6 +149,27 @@ impl Setup {
         if sink_factor.is_finite() && sink_factor > 0.0 {
             self.rough_air_sink_factor = sink_factor;
         }
+        self
+    }
+
+    /// This setup for air of roughness `sigma_mps` (`executive::roughness`):
+    /// the vertical air of the samples the probability of a safe landing is
+    /// estimated from has σ `vertical_per_mps` per m/s of it
+    /// (`planner.vertical_air_per_roughness`), and at least `floor_mps`
+    /// (`planner.vertical_air_min_mps`: the slow vertical motion of the air
+    /// near the ground, which a glide's airspeed hardly shows — JSBSim's
+    /// Milspec turbulence at 8 % moved the air down by 1 m/s over a 90 s
+    /// final while this measure read 0.07 m/s).
+    pub fn with_vertical_air(
+        mut self,
+        sigma_mps: Option<f64>,
+        vertical_per_mps: f64,
+        floor_mps: f64,
+    ) -> Self {
+        let sigma = sigma_mps.filter(|s| s.is_finite()).map_or(0.0, |s| {
+            s.clamp(0.0, crate::executive::roughness::SIGMA_MAX_MPS)
+        });
+        self.vertical_air_sigma_mps = (vertical_per_mps.max(0.0) * sigma).max(floor_mps.max(0.0));
         self
     }
 
