@@ -52,11 +52,6 @@ const STEP_PERIOD_TOLERANCE: f64 = 0.8;
 /// With no site feasible, another infeasible site is taken only if it
 /// misses by this much less than the current one, m.
 const SWITCH_HYSTERESIS_M: f64 = 20.0;
-/// The site flown keeps counting as feasible with its crab this far past
-/// the profile's limit, deg...
-const HOLD_CRAB_DEG: f64 = 2.0;
-/// ... or its arrival margin this far below the minimum, m.
-const HOLD_MARGIN_M: f64 = 10.0;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -536,7 +531,7 @@ impl Executive {
                     MavSeverity::MAV_SEVERITY_CRITICAL
                 };
                 self.say(sev, &text);
-                let (rules, verdicts) = self.decision_inputs(&r.plan.evaluations, None);
+                let (rules, verdicts) = self.decision_inputs(&r.plan.evaluations);
                 self.decisions = Some(SiteDecisions::new(rules, &verdicts, i));
                 self.begin_glide(i, &r, state, now);
                 self.first_plan = Some(r);
@@ -634,13 +629,7 @@ impl Executive {
     }
 
     /// The rule's parameters and every site's verdict, as `decision` reads them.
-    /// `flown`, the site being flown, keeps its verdict within the hold
-    /// bands ([`Executive::held`]).
-    fn decision_inputs(
-        &self,
-        evals: &[SiteEvaluation],
-        flown: Option<usize>,
-    ) -> (DecisionRules, Vec<Verdict>) {
+    fn decision_inputs(&self, evals: &[SiteEvaluation]) -> (DecisionRules, Vec<Verdict>) {
         let min_margin = self.params.planner.arrival_margin_min_m;
         let rules = DecisionRules {
             abandon_after_replans: self.cfg.abandon_after_replans,
@@ -650,47 +639,13 @@ impl Executive {
         };
         let verdicts = evals
             .iter()
-            .enumerate()
-            .map(|(i, e)| {
-                if Some(i) == flown && self.held(e) {
-                    return Verdict {
-                        feasible: true,
-                        miss_m: 0.0,
-                        reason: None,
-                    };
-                }
-                Verdict {
-                    feasible: e.feasible,
-                    miss_m: miss_m(e, min_margin),
-                    reason: e.reason.clone(),
-                }
+            .map(|e| Verdict {
+                feasible: e.feasible,
+                miss_m: miss_m(e, min_margin),
+                reason: e.reason.clone(),
             })
             .collect();
         (rules, verdicts)
-    }
-
-    /// Whether the site flown still counts as feasible although just past
-    /// a threshold: its probability of a safe landing within
-    /// `executive.hold_probability_band` below the minimum, its crab within
-    /// [`HOLD_CRAB_DEG`] past the limit, or its margin within
-    /// [`HOLD_MARGIN_M`] below the minimum. Why: with 8 samples the
-    /// probability moves in steps of 0.125, and on JSBSim in Milspec
-    /// turbulence (seed 41, 200 cases) 122 of 214 switches were the
-    /// probability crossing its minimum and back, 31 the crab, 74 of them
-    /// taking a site back that had been left.
-    fn held(&self, e: &SiteEvaluation) -> bool {
-        use crate::planner::Infeasible as I;
-        match &e.infeasible {
-            Some(I::NotRobust { safe_probability }) => {
-                *safe_probability + self.cfg.hold_probability_band
-                    >= self.params.planner.min_safe_probability
-            }
-            Some(I::CrosswindTooStrong { crab_deg }) => {
-                crab_deg.abs() <= self.profile.touchdown.crab_max_deg + HOLD_CRAB_DEG
-            }
-            Some(I::MarginTooSmall { margin_m, min_m }) => *margin_m >= min_m - HOLD_MARGIN_M,
-            _ => false,
-        }
     }
 
     fn on_replan(&mut self, r: PlanResult, sites_json: Vec<serde_json::Value>) {
@@ -709,7 +664,7 @@ impl Executive {
         let decision = if committed {
             Decision::Stay { why: None }
         } else {
-            let (rules, verdicts) = self.decision_inputs(&r.plan.evaluations, Some(cur));
+            let (rules, verdicts) = self.decision_inputs(&r.plan.evaluations);
             let names: Vec<String> = r.plan.evaluations.iter().map(|e| e.site.clone()).collect();
             let fallback = (!self.cfg.fallback_site.is_empty())
                 .then(|| names.iter().position(|n| *n == self.cfg.fallback_site))

@@ -205,9 +205,6 @@ pub struct ExecutiveParams {
     pub abandon_at_once_miss_m: f64,
     /// A site left earlier is taken again once feasible this many re-plans running.
     pub take_back_after_replans: u32,
-    /// The site flown keeps counting as feasible with its probability of a
-    /// safe landing this far below `planner.min_safe_probability`.
-    pub hold_probability_band: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -755,13 +752,6 @@ impl DaemonParams {
             "",
             1,
             20,
-        );
-        c.range(
-            "executive.hold_probability_band",
-            x.hold_probability_band,
-            "",
-            0.0,
-            0.5,
         );
         c.finish()
     }
