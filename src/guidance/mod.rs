@@ -85,9 +85,10 @@ pub struct GuidanceConfig {
     /// Where on the runway to touch down, as a fraction of its length.
     pub touchdown_frac: f64,
     /// The final is planned this much steeper than the still-air glide
-    /// (0.1 = 10 %): the aircraft starts it high and flies off the excess
-    /// with speed, so turbulence and sink it did not predict leave it on the
-    /// glide path instead of short of the runway.
+    /// (0.1 = 10 %) down to where the S-turns stop: the aircraft starts it
+    /// high and flies off the excess with S-turns and speed, so sinking air
+    /// it did not predict leaves it on the glide path instead of short of
+    /// the runway.
     pub final_slope_margin_frac: f64,
     /// Largest course offset of the S-turns that fly off height on the
     /// final when above its path, rad (0: none).
