@@ -428,6 +428,14 @@ fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
     })
 }
 
+/// The turbulence bins of the summary's per-turbulence tables: name and
+/// [lo, hi) in percent.
+const TURBULENCE_BINS: [(&str, f64, f64); 3] = [
+    ("0–10 %", 0.0, 10.0),
+    ("10–20 %", 10.0, 20.0),
+    ("≥ 20 %", 20.0, f64::INFINITY),
+];
+
 /// A row of a weather table: its name, the bin [lo, hi) and what is binned
 /// (`None`: the case has no such figure and sits in no bin).
 type WeatherBin = (&'static str, f64, f64, fn(&CaseResult) -> Option<f64>);
@@ -511,11 +519,7 @@ fn switches_by_turbulence(cases: &[&CaseResult]) -> String {
     let mut s = String::from(
         "| turbulence | switched: cases | safe | precise | never switched: cases | safe | precise |\n|---|---|---|---|---|---|---|\n",
     );
-    for (name, lo, hi) in [
-        ("0–10 %", 0.0, 10.0),
-        ("10–20 %", 10.0, 20.0),
-        ("≥ 20 %", 20.0, f64::INFINITY),
-    ] {
+    for (name, lo, hi) in TURBULENCE_BINS {
         let bin = |switched: bool| -> Vec<&CaseResult> {
             cases
                 .iter()
@@ -578,11 +582,7 @@ fn reliability(cases: &[CaseResult]) -> String {
 /// turbulence bin, over the touchdowns on the intended runway's axis.
 fn height_error_by_turbulence(cases: &[&CaseResult]) -> String {
     let mut s = String::from("| turbulence | touchdowns | mean | σ |\n|---|---|---|---|\n");
-    for (name, lo, hi) in [
-        ("0–10 %", 0.0, 10.0),
-        ("10–20 %", 10.0, 20.0),
-        ("≥ 20 %", 20.0, f64::INFINITY),
-    ] {
+    for (name, lo, hi) in TURBULENCE_BINS {
         let e: Vec<f64> = cases
             .iter()
             .filter(|c| (lo..hi).contains(&c.turbulence_pct))

@@ -157,6 +157,12 @@ pub struct LandingGeometry {
     pub runway_right: Vector2<f64>,
 }
 
+/// Height above the runway `to_go_m` before the aim point on a final whose
+/// last `short_m` descend at `short_slope` and the rest at `slope`.
+fn final_path_height(to_go_m: f64, short_m: f64, short_slope: f64, slope: f64) -> f64 {
+    to_go_m.min(short_m) * short_slope + (to_go_m - short_m).max(0.0) * slope
+}
+
 /// Ground speed along a track of direction `dir` for true airspeed `v_tas`
 /// in wind `wind`, crabbing into the crosswind; clamped when the crosswind
 /// reaches the airspeed (`true` returned then).
@@ -236,8 +242,12 @@ impl LandingGeometry {
         let loiter_bank = (v_tas_here * v_tas_here / (G_MPS2 * radius)).atan();
         let loiter_slope = glider.sink_tas_mps(v_eas, loiter_bank, h_loiter) / v_tas_here;
         // z_a from the glide model, not a constant: half a turn and L₀.
-        let final_height_m = short_final_m.min(final_length_m) * short_final_slope
-            + (final_length_m - short_final_m).max(0.0) * final_slope;
+        let final_height_m = final_path_height(
+            final_length_m,
+            short_final_m,
+            short_final_slope,
+            final_slope,
+        );
         let cutoff_height_m =
             runway.height_m + final_height_m + std::f64::consts::PI * radius * loiter_slope;
         Self {
@@ -305,9 +315,12 @@ impl LandingGeometry {
     /// point along the final (its last `short_final_m` at the short-final
     /// slope, the rest at the final slope).
     pub fn final_path_height_m(&self, to_go_m: f64) -> f64 {
-        let to_go = to_go_m.max(0.0);
-        to_go.min(self.short_final_m) * self.short_final_slope
-            + (to_go - self.short_final_m).max(0.0) * self.final_slope
+        final_path_height(
+            to_go_m.max(0.0),
+            self.short_final_m,
+            self.short_final_slope,
+            self.final_slope,
+        )
     }
 
     /// [`LandingGeometry::final_path_height_m`] for the still-air glide
