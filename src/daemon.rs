@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use mavlink::dialects::ardupilotmega::{
-    MavAutopilot, MavModeFlag, MavState, MavType, HEARTBEAT_DATA,
+    MavAutopilot, MavModeFlag, MavSeverity, MavState, MavType, HEARTBEAT_DATA,
 };
 use mavlink::Message;
 use serde::Serialize;
@@ -26,6 +26,7 @@ use crate::link::{
     ComponentAddr, ComponentId, Frame, FrameEncoder, MavMessage, PeerTracker, SystemId,
 };
 use crate::params::{AircraftProfile, DaemonParams, SiteSet};
+use crate::rally::{RallyField, RallySync, SyncEvent};
 use crate::telemetry::{TelemetryDecoder, TelemetryEvent, VehicleState};
 
 /// How often timers (heartbeat loss, interval requests) are polled.
@@ -73,6 +74,9 @@ pub struct Session {
     /// Plans run inside `on_frame` (tests, replay) or are handed out by
     /// [`Session::take_plan_job`] to run off the loop ([`run`]).
     plan_inline: bool,
+    /// The autopilot's rally list, kept in step (`sites.use_rally_points`,
+    /// with an aircraft profile); from discovery on.
+    rally: Option<RallySync>,
     /// Frames waiting to be sent (the executive's output between calls).
     outbox: Vec<Vec<u8>>,
     events: Vec<Event>,
@@ -131,6 +135,7 @@ impl Session {
             audit: None,
             executive: None,
             aircraft: None,
+            rally: None,
             plan_inline: true,
             outbox: Vec::new(),
             events: Vec::new(),
@@ -276,6 +281,15 @@ impl Session {
                 }
             }
         }
+        if let Some(r) = self.rally.as_mut() {
+            let (out, event) = r.on_message(&frame.message, frame.source, now);
+            for m in out {
+                self.outbox.push(self.encoder.encode(&m));
+            }
+            if let Some(e) = event {
+                self.on_rally_event(e);
+            }
+        }
         if let Some(tel) = self.telemetry.as_mut() {
             tel.apply(&frame.message);
             let events = tel.drain_events();
@@ -347,6 +361,17 @@ impl Session {
         if !self.peer.is_alive() {
             return out;
         }
+        if let Some(r) = self.rally.as_mut() {
+            let (msgs, event) = r.poll(now);
+            for m in msgs {
+                out.push(self.encoder.encode(&m));
+            }
+            if let Some(e) = event {
+                self.on_rally_event(e);
+                self.collect_executive(now);
+                out.append(&mut self.outbox);
+            }
+        }
         if let Some(im) = self.intervals.as_mut() {
             let (msg, events) = im.poll(now);
             if let Some(m) = msg {
@@ -374,6 +399,10 @@ impl Session {
                     if ap.flavour == crate::link::Flavour::ArduPilot {
                         explain_bank_clamp(&self.params, profile);
                     }
+                }
+                if self.aircraft.is_some() && self.params.sites.use_rally_points {
+                    let me = self.encoder.addr();
+                    self.rally = Some(RallySync::new(me, ap.addr, &self.params.sites, now));
                 }
                 self.start_flight(ap);
                 self.emit(
@@ -408,6 +437,9 @@ impl Session {
                 if let Some(im) = self.intervals.as_mut() {
                     im.restart(now);
                 }
+                if let Some(r) = self.rally.as_mut() {
+                    r.refresh_now(now);
+                }
             }
             PeerEvent::HeartbeatRegained { silent_for } => {
                 tracing::info!(
@@ -418,6 +450,9 @@ impl Session {
                 // are per link and lost on reboot, so ask for everything again.
                 if let Some(im) = self.intervals.as_mut() {
                     im.restart(now);
+                }
+                if let Some(r) = self.rally.as_mut() {
+                    r.refresh_now(now);
                 }
                 self.emit(
                     "link_regained",
@@ -432,13 +467,92 @@ impl Session {
     fn start_flight(&mut self, ap: crate::link::Autopilot) {
         if let Some((profile, sites)) = &self.aircraft {
             self.audit = Some(Audit::new(self.params.clone(), profile));
-            self.executive = Some(Executive::new(
+            let mut ex = Executive::new(
                 self.params.clone(),
                 profile.clone(),
                 sites.clone(),
                 ap.flavour,
                 ap.addr,
-            ));
+            );
+            if let Some(r) = &self.rally {
+                ex.set_rally_points(r.points().to_vec());
+            }
+            self.executive = Some(ex);
+        }
+    }
+
+    /// A rally download's outcome: a new list goes to the executive (for
+    /// the next failure), to the events and to the ground station; a list
+    /// that cannot be read is a warning, and the last one read stays.
+    fn on_rally_event(&mut self, e: SyncEvent) {
+        match e {
+            SyncEvent::Loaded {
+                points,
+                skipped,
+                first,
+            } => {
+                let home_m = self
+                    .state()
+                    .and_then(crate::executive::context::home_amsl_m);
+                let listed: Vec<_> = points
+                    .iter()
+                    .map(|p| {
+                        let field = home_m
+                            .map(|h| RallyField::from_point(p, h, &self.params.sites));
+                        json!({
+                            "site": p.name(),
+                            "lat_deg": p.lat_deg,
+                            "lon_deg": p.lon_deg,
+                            "alt_m": p.alt_m,
+                            "alt_ref": p.alt_ref,
+                            "elevation_m": field.as_ref().and_then(|f| f.as_ref().ok()).map(|f| f.elevation_m),
+                            "refused": field.as_ref().and_then(|f| f.as_ref().err()).map(ToString::to_string),
+                        })
+                    })
+                    .collect();
+                let skipped: Vec<String> = skipped.iter().map(ToString::to_string).collect();
+                for why in &skipped {
+                    tracing::warn!(why = %why, "rally list item skipped");
+                }
+                tracing::info!(
+                    count = points.len(),
+                    changed = !first,
+                    "rally points loaded from the autopilot"
+                );
+                let n = points.len();
+                if let Some(ex) = self.executive.as_mut() {
+                    ex.set_rally_points(points);
+                    let text = if first {
+                        format!("MASC: {n} rally fields loaded")
+                    } else {
+                        format!("MASC: rally list changed, {n} fields")
+                    };
+                    ex.announce(MavSeverity::MAV_SEVERITY_INFO, &text);
+                }
+                self.emit(
+                    "rally_points_loaded",
+                    json!({ "count": n, "changed": !first, "points": listed, "skipped": skipped }),
+                );
+            }
+            SyncEvent::Unavailable {
+                error,
+                first_of_streak,
+            } => {
+                tracing::warn!(error = %error, "cannot read the autopilot's rally list; the sites known so far still count");
+                if first_of_streak {
+                    if let Some(ex) = self.executive.as_mut() {
+                        ex.announce(
+                            MavSeverity::MAV_SEVERITY_WARNING,
+                            "MASC: rally list unreadable",
+                        );
+                    }
+                }
+                let kept = self.rally.as_ref().map_or(0, |r| r.points().len());
+                self.emit(
+                    "rally_points_unavailable",
+                    json!({ "why": error.to_string(), "kept": kept }),
+                );
+            }
         }
     }
 
@@ -522,6 +636,9 @@ impl Session {
                 if let Some(im) = self.intervals.as_mut() {
                     im.restart(now);
                 }
+                if let Some(r) = self.rally.as_mut() {
+                    r.refresh_now(now);
+                }
                 self.emit(
                     "vehicle_rebooted",
                     json!({ "from_t_s": from_t_s, "to_t_s": to_t_s }),
@@ -595,6 +712,7 @@ impl Session {
             "state": self.state().map(VehicleState::to_json),
             "engine": self.audit.as_ref().map(Audit::health),
             "executive": self.executive.as_ref().map(Executive::status),
+            "rally": self.rally.as_ref().map(|r| json!({ "points": r.points().len(), "stats": r.stats })),
         })
     }
 

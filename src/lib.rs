@@ -19,6 +19,7 @@ pub mod monitor;
 pub mod params;
 pub mod planner;
 pub mod plot;
+pub mod rally;
 pub mod replay;
 pub mod report;
 pub mod sim;

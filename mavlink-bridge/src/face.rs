@@ -14,7 +14,8 @@
 //! PX4 facts: OFFBOARD is main mode 6 and needs setpoints streaming for 1 s
 //! before the switch (else TEMPORARILY_REJECTED); type_mask 7 follows the
 //! quaternion and takes throttle from `thrust`, +64 means throttle 0; OFFBOARD
-//! is left for POSCTL 1.5 s after the last setpoint; no RPM, no WIND, no RAW_IMU.
+//! is left for POSCTL 1.5 s after the last setpoint; no RPM, no RAW_IMU; the
+//! wind as WIND_COV, not WIND.
 
 use std::collections::BTreeMap;
 
@@ -102,6 +103,19 @@ pub struct FaceStats {
     /// REQUEST_DATA_STREAM messages (a ground station's stream rates).
     pub data_stream_requests: u64,
     pub max_bank_sp_rad: f64,
+    /// Mission protocol, rally list: MISSION_REQUEST_LIST and
+    /// MISSION_REQUEST_INT answered, MISSION_ACKs received.
+    pub rally_list_requests: u64,
+    pub rally_item_requests: u64,
+    pub rally_acks: u64,
+}
+
+/// A rally point the face keeps: where it is and the ground's elevation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RallyOnBoard {
+    pub lat_e7: i32,
+    pub lon_e7: i32,
+    pub ground_amsl_m: f64,
 }
 
 /// (message id, MAV_DATA_STREAM group) of what the ArduPlane face streams,
@@ -159,6 +173,8 @@ pub struct Face {
     /// Mode changes, (vehicle time, mode name), for tests.
     pub mode_log: Vec<(f64, String)>,
     home: Option<HOME_POSITION_DATA>,
+    /// The rally list served through the mission protocol.
+    rally: Vec<RallyOnBoard>,
     landed: bool,
 }
 
@@ -183,7 +199,7 @@ impl Face {
                 65,    // RC_CHANNELS
                 11030, // ESC_TELEMETRY_1_TO_4
             ],
-            FaceKind::Px4 => &[30, 33, 74, 36, 105, 1, 242],
+            FaceKind::Px4 => &[30, 33, 74, 36, 105, 1, 242, 231],
         };
         for &id in defaults {
             streams.insert(
@@ -221,6 +237,7 @@ impl Face {
             stats: FaceStats::default(),
             mode_log: Vec::new(),
             home: None,
+            rally: Vec::new(),
             landed: false,
             cfg,
         }
@@ -247,6 +264,11 @@ impl Face {
 
     pub fn set_home(&mut self, home: HOME_POSITION_DATA) {
         self.home = Some(home);
+    }
+
+    /// The rally list the autopilot keeps (what a ground station uploaded).
+    pub fn set_rally(&mut self, points: Vec<RallyOnBoard>) {
+        self.rally = points;
     }
 
     pub fn engine_failed(&mut self) {
@@ -366,6 +388,18 @@ impl Face {
                 }
             }
             MavMessage::SET_ATTITUDE_TARGET(a) => self.on_attitude_target(a, t_s),
+            MavMessage::MISSION_REQUEST_LIST(r) if r.target_system == self.me.system.0 => {
+                self.on_mission_request_list(r.mission_type, from)
+            }
+            MavMessage::MISSION_REQUEST_INT(r) if r.target_system == self.me.system.0 => {
+                self.on_mission_request(r.seq, r.mission_type, from)
+            }
+            MavMessage::MISSION_ACK(a)
+                if a.target_system == self.me.system.0
+                    && a.mission_type == MavMissionType::MAV_MISSION_TYPE_RALLY =>
+            {
+                self.stats.rally_acks += 1;
+            }
             // Deprecated too, and what MAVProxy sends every 15 s (4 Hz, all
             // streams). PX4 ignores it.
             #[allow(deprecated)]
@@ -378,6 +412,73 @@ impl Face {
                 ),
             _ => {}
         }
+    }
+
+    /// The mission protocol's download, answered to the requester: the
+    /// count of the list asked for (the rally list; no mission or fence is
+    /// kept here, so those count 0).
+    fn on_mission_request_list(&mut self, mission_type: MavMissionType, from: ComponentAddr) {
+        let rally = mission_type == MavMissionType::MAV_MISSION_TYPE_RALLY;
+        if rally {
+            self.stats.rally_list_requests += 1;
+        }
+        self.out.push(MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+            count: if rally { self.rally.len() as u16 } else { 0 },
+            target_system: from.system.0,
+            target_component: from.component.0,
+            mission_type,
+            opaque_id: 0,
+        }));
+    }
+
+    /// One item of the rally list, in the frame the autopilot keeps it in:
+    /// ArduPlane answers MAV_FRAME_GLOBAL_RELATIVE_ALT with whole metres
+    /// above home (AP_Rally stores an int16; MissionItemProtocol_Rally);
+    /// PX4 keeps the frame a ground station uploaded, here MAV_FRAME_GLOBAL
+    /// (above mean sea level). A sequence beyond the list is answered
+    /// MAV_MISSION_INVALID_SEQUENCE, as both do.
+    fn on_mission_request(&mut self, seq: u16, mission_type: MavMissionType, from: ComponentAddr) {
+        let point = (mission_type == MavMissionType::MAV_MISSION_TYPE_RALLY)
+            .then(|| self.rally.get(usize::from(seq)))
+            .flatten()
+            .copied();
+        let Some(p) = point else {
+            self.out.push(MavMessage::MISSION_ACK(MISSION_ACK_DATA {
+                target_system: from.system.0,
+                target_component: from.component.0,
+                mavtype: MavMissionResult::MAV_MISSION_INVALID_SEQUENCE,
+                mission_type,
+                opaque_id: 0,
+            }));
+            return;
+        };
+        self.stats.rally_item_requests += 1;
+        let home_amsl_m = self
+            .home
+            .as_ref()
+            .map_or(0.0, |h| f64::from(h.altitude) * 1e-3);
+        let (frame, z) = match self.kind {
+            FaceKind::ArduPlane => (
+                MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                (p.ground_amsl_m - home_amsl_m).round() as f32,
+            ),
+            FaceKind::Px4 => (MavFrame::MAV_FRAME_GLOBAL, p.ground_amsl_m as f32),
+        };
+        self.out
+            .push(MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
+                seq,
+                x: p.lat_e7,
+                y: p.lon_e7,
+                z,
+                command: MavCmd::MAV_CMD_NAV_RALLY_POINT,
+                frame,
+                target_system: from.system.0,
+                target_component: from.component.0,
+                mission_type,
+                autocontinue: 0,
+                current: 0,
+                ..Default::default()
+            }));
     }
 
     /// As ArduPlane's GCS_MAVLINK::handle_request_data_stream: the rate of a
@@ -908,6 +1009,23 @@ impl Face {
                     direction: from as f32,
                     speed: speed as f32,
                     speed_z: 0.0,
+                })
+            }
+            // PX4's wind estimate (recorded from PX4 SIH at 10 Hz,
+            // ../shared/recordings/px4-sih): the air's velocity, north and
+            // east, where it blows to.
+            231 if self.kind == FaceKind::Px4 => {
+                let [wn, we] = t.wind_ne_mps;
+                MavMessage::WIND_COV(WIND_COV_DATA {
+                    time_usec: u64::from(ms) * 1000,
+                    wind_x: wn as f32,
+                    wind_y: we as f32,
+                    wind_z: 0.0,
+                    var_horiz: 0.2,
+                    var_vert: 0.0,
+                    wind_alt: 0.0,
+                    horiz_accuracy: 0.0,
+                    vert_accuracy: 0.0,
                 })
             }
             1 => MavMessage::SYS_STATUS(SYS_STATUS_DATA {

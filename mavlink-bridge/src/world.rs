@@ -15,7 +15,7 @@ use masc::report::{judge_contact, Contact, Outcome, RunReport};
 use masc::units::wrap_pi;
 use mavlink::dialects::ardupilotmega::{MavSeverity, HOME_POSITION_DATA, STATUSTEXT_DATA};
 
-use crate::face::{Face, FaceConfig, FaceKind, Published};
+use crate::face::{Face, FaceConfig, FaceKind, Published, RallyOnBoard};
 use crate::flightlog::LogRow;
 use crate::plant::{Builtin, Plant, Truth, STEP_S};
 
@@ -229,12 +229,27 @@ impl Bridge {
             q: [1.0, 0.0, 0.0, 0.0],
             ..Default::default()
         });
-        let runways = scenario
+        face.set_rally(
+            scenario
+                .rally
+                .iter()
+                .map(|r| {
+                    let g = frame.geodetic_from_local(&r.ground(scenario.terrain.height_m));
+                    RallyOnBoard {
+                        lat_e7: (g.lat_deg() * 1e7).round() as i32,
+                        lon_e7: (g.lon_deg() * 1e7).round() as i32,
+                        ground_amsl_m: g.alt_m,
+                    }
+                })
+                .collect(),
+        );
+        let mut runways: Vec<(String, Runway)> = scenario
             .sites()
             .iter()
             .flat_map(|s| Candidate::all_from_site(s, &frame, Some(&frame)))
             .map(|c| (c.name, c.runway))
             .collect();
+        runways.extend(rally_field_runways(&scenario));
         let report = RunReport {
             scenario: scenario.name.clone(),
             backend: plant.name().into(),
@@ -491,4 +506,32 @@ impl Bridge {
 /// (the 10 s debug line, the 1 Hz track, the flight log).
 fn crossed(from_s: f64, to_s: f64, period_s: f64) -> bool {
     (to_s / period_s).floor() - (from_s / period_s).floor() >= 1.0
+}
+
+/// Degrees between the directions a rally field is judged in.
+const RALLY_JUDGE_STEP_DEG: u32 = 2;
+
+/// A rally field as the judge sees it: open ground landable in any
+/// direction, i.e. its rectangle laid every `RALLY_JUDGE_STEP_DEG` around
+/// the point ("rally 2 @ 240°"); the contact is judged against the one
+/// nearest the direction flown (`report::judge_contact`).
+fn rally_field_runways(scenario: &Scenario) -> Vec<(String, Runway)> {
+    let mut out = Vec::new();
+    for (i, r) in scenario.rally.iter().enumerate() {
+        let ground = r.ground(scenario.terrain.height_m);
+        let (length_m, width_m) = r.size_m();
+        for step in 0..(360 / RALLY_JUDGE_STEP_DEG) {
+            let heading_deg = step * RALLY_JUDGE_STEP_DEG;
+            let c = Candidate::both_ways_on_field(
+                &format!("rally {} @ {heading_deg}°", i + 1),
+                nalgebra::Vector2::new(ground.north_m, ground.east_m),
+                ground.height_m,
+                f64::from(heading_deg).to_radians(),
+                length_m,
+                width_m,
+            );
+            out.push((c[0].name.clone(), c[0].runway));
+        }
+    }
+    out
 }

@@ -641,3 +641,89 @@ fn after_a_landing_an_autopilot_reboot_starts_a_new_flight_that_is_flown_too() {
     // A reboot after a landing is not a hand-back.
     assert!(!kinds.contains(&"handed_back"), "{kinds:?}");
 }
+
+/// The landing direction a rally field was judged in ("rally 2 @ 200°").
+fn judged_heading_deg(site: &str) -> Option<f64> {
+    site.split(" @ ").nth(1)?.trim_end_matches('°').parse().ok()
+}
+
+#[test]
+fn with_no_sites_file_the_daemon_lands_on_a_rally_field_into_the_wind_on_both_faces() {
+    // (scenario, parameters, face, the item's altitude reference, wind from)
+    let cases = [
+        (
+            "params/scenarios/arduplane-sitl-rally-fields.toml",
+            SITL,
+            FaceKind::ArduPlane,
+            "home",
+            200.0,
+        ),
+        (
+            "params/scenarios/px4-sih-rally-fields.toml",
+            PX4,
+            FaceKind::Px4,
+            "amsl",
+            300.0,
+        ),
+    ];
+    for (scenario, params, face, alt_ref, wind_from_deg) in cases {
+        let r = run(scenario, params, face, &[]);
+        print(&r);
+        let s = Scenario::load(&root().join(scenario)).unwrap();
+        assert!(
+            s.sites.is_empty(),
+            "{scenario}: no sites but the rally list"
+        );
+        // Downloaded at connection, before the failure, in full and acknowledged.
+        let loaded = event(&r, "rally_points_loaded").expect("rally list loaded");
+        let failure = event(&r, "engine_failure").unwrap();
+        assert!(loaded.t_s < failure.t_s, "loaded before the failure");
+        assert_eq!(loaded.detail["count"], s.rally.len(), "{scenario}");
+        assert!(r.face.rally_list_requests >= 1 && r.face.rally_acks >= 1);
+        let points = loaded.detail["points"].as_array().unwrap();
+        for (i, (p, spec)) in points.iter().zip(&s.rally).enumerate() {
+            assert_eq!(p["site"], format!("rally {}", i + 1));
+            assert_eq!(p["alt_ref"], alt_ref, "{scenario}: {p}");
+            // The ground's elevation, back through the item's frame.
+            let ground_m = s.origin.alt_m + spec.height_m.unwrap_or(s.terrain.height_m);
+            let e = p["elevation_m"].as_f64().unwrap();
+            assert!((e - ground_m).abs() < 0.6, "{scenario}: {e} vs {ground_m}");
+        }
+        // STATUSTEXT to the ground station.
+        let said: Vec<String> = r
+            .sent
+            .iter()
+            .filter_map(|(_, m)| match m {
+                MavMessage::STATUSTEXT(t) => Some(t.text.to_str().unwrap_or("").to_string()),
+                _ => None,
+            })
+            .collect();
+        assert!(
+            said.iter().any(|t| t.contains("rally fields loaded")),
+            "{said:?}"
+        );
+        // Planned over the rally fields, into the wind, and landed there.
+        let chosen = r.intended_site().expect("a site chosen");
+        assert!(
+            chosen.starts_with("rally ") && !chosen.ends_with("(reverse)"),
+            "{scenario}: {chosen}"
+        );
+        assert_eq!(
+            r.report.outcome,
+            masc::report::Outcome::Landed,
+            "{scenario}: {:?}",
+            r.report
+        );
+        let judged = r.report.site.clone().unwrap();
+        assert!(
+            judged.starts_with(&format!("{chosen} @")),
+            "{judged} vs {chosen}"
+        );
+        let landed_towards = judged_heading_deg(&judged).unwrap();
+        let off = masc::units::wrap_pi((landed_towards - wind_from_deg).to_radians()).to_degrees();
+        assert!(
+            off.abs() <= 15.0,
+            "{scenario}: landed towards {landed_towards}°, wind from {wind_from_deg}°"
+        );
+    }
+}

@@ -9,6 +9,7 @@ use crate::geo::{Geodetic, LocalFrame};
 use crate::model::GliderState;
 use crate::params::{AircraftProfile, DaemonParams, SiteSet};
 use crate::planner::{self, Candidate, Pattern, Plan, Setup};
+use crate::rally::RallyField;
 use crate::telemetry::VehicleState;
 
 use super::roughness;
@@ -37,10 +38,15 @@ impl GlideContext {
     /// estimate), for the whole glide: the plan at the failure is the one
     /// its landing time is judged by, and the downwind leg takes up what
     /// the air does after.
+    ///
+    /// The candidates are the sites file's and the rally `fields`, each laid
+    /// along `wind_ne_mps` (the wind to plan with) and weighed both ways.
     pub fn new(
         params: &DaemonParams,
         profile: &AircraftProfile,
-        sites: &SiteSet,
+        sites: Option<&SiteSet>,
+        fields: &[RallyField],
+        wind_ne_mps: [f64; 2],
         state: &VehicleState,
         air_roughness_mps: Option<f64>,
     ) -> Option<Self> {
@@ -50,12 +56,18 @@ impl GlideContext {
             ..pos.geodetic
         });
         let frame = LocalFrame::new(origin);
-        let file_frame = sites.frame();
-        let candidates = sites
-            .sites
-            .iter()
-            .flat_map(|s| Candidate::all_from_site(s, &frame, file_frame.as_ref()))
-            .collect();
+        let mut candidates: Vec<Candidate> = Vec::new();
+        if let Some(set) = sites {
+            let file_frame = set.frame();
+            for s in &set.sites {
+                candidates.extend(Candidate::all_from_site(s, &frame, file_frame.as_ref()));
+            }
+        }
+        let here = frame.local_from_geodetic(&pos.geodetic);
+        let here_ne_m = nalgebra::Vector2::new(here.north_m, here.east_m);
+        for f in fields {
+            candidates.extend(f.candidates(&frame, wind_ne_mps, here_ne_m));
+        }
         let sink_factor = roughness::sink_factor(
             air_roughness_mps,
             profile
@@ -127,10 +139,26 @@ impl GlideContext {
     /// The autopilot's wind estimate (north, east; where it blows to), or
     /// calm when it sends none.
     pub fn wind_ne_mps(&self, state: &VehicleState) -> [f64; 2] {
-        state.wind.map_or([0.0, 0.0], |w| {
-            [w.value.vel_ned_mps.x, w.value.vel_ned_mps.y]
-        })
+        reported_wind_ne_mps(state)
     }
+}
+
+/// The autopilot's wind estimate (north, east; where it blows to), or calm
+/// when it sends none.
+pub fn reported_wind_ne_mps(state: &VehicleState) -> [f64; 2] {
+    state.wind.map_or([0.0, 0.0], |w| {
+        [w.value.vel_ned_mps.x, w.value.vel_ned_mps.y]
+    })
+}
+
+/// Home's elevation, AMSL: HOME_POSITION's, else the position's altitude
+/// less its height above home (both in GLOBAL_POSITION_INT).
+pub fn home_amsl_m(state: &VehicleState) -> Option<f64> {
+    state.home.map(|h| h.value.alt_m).or_else(|| {
+        state
+            .position
+            .map(|p| p.value.geodetic.alt_m - p.value.alt_rel_home_m)
+    })
 }
 
 /// A running mean of the wind estimate in vehicle time (first-order,

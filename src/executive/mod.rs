@@ -36,6 +36,7 @@ use crate::monitor::{Health, Transition};
 use crate::params::daemon::{ExecutiveParams, RecoveryAction};
 use crate::params::{AircraftProfile, DaemonParams, SiteSet};
 use crate::planner::SiteEvaluation;
+use crate::rally::{RallyField, RallyPoint};
 use crate::telemetry::state::LandedState;
 use crate::telemetry::VehicleState;
 use crate::units::G_MPS2;
@@ -190,6 +191,9 @@ pub struct Executive {
     params: DaemonParams,
     profile: AircraftProfile,
     sites: Option<SiteSet>,
+    /// The autopilot's rally list (`set_rally_points`): landing fields at
+    /// the next failure.
+    rally_points: Vec<RallyPoint>,
 
     stage: Stage,
     authority: Authority,
@@ -259,6 +263,7 @@ impl Executive {
             params,
             profile,
             sites,
+            rally_points: Vec::new(),
             stage: Stage::Monitoring,
             authority: Authority::Idle,
             context: None,
@@ -359,6 +364,12 @@ impl Executive {
         self.ground.say(severity, text);
     }
 
+    /// A STATUSTEXT for the ground station from the daemon's edge (the
+    /// rally list loaded), paced with the executive's own.
+    pub fn announce(&mut self, severity: MavSeverity, text: &str) {
+        self.say(severity, text);
+    }
+
     fn queue_plan(
         &mut self,
         state_start: crate::model::GliderState,
@@ -452,16 +463,29 @@ impl Executive {
             self.roughness
                 .sigma_mps_as_of(t - roughness::BEFORE_DECLARATION_S)
         });
-        let Some(sites) = self.sites.as_ref().filter(|s| !s.sites.is_empty()) else {
+        let fields = self.rally_fields(state);
+        let sites = self.sites.as_ref().filter(|s| !s.sites.is_empty());
+        if sites.is_none() && fields.is_empty() {
             tracing::error!(
-                "engine failure but no landing sites are configured: nothing to fly to"
+                "engine failure but no landing sites are configured and no rally field is known: nothing to fly to"
             );
             self.stage = Stage::HandedBack;
             self.hand_back(HandBack::NoLandingSite, false);
             return;
-        };
-        let Some(ctx) = GlideContext::new(&self.params, &self.profile, sites, state, roughness_mps)
-        else {
+        }
+        let wind = self
+            .wind_mean
+            .mean_ne_mps()
+            .unwrap_or_else(|| context::reported_wind_ne_mps(state));
+        let Some(ctx) = GlideContext::new(
+            &self.params,
+            &self.profile,
+            sites,
+            &fields,
+            wind,
+            state,
+            roughness_mps,
+        ) else {
             tracing::error!("engine failure but no position: cannot plan");
             self.stage = Stage::HandedBack;
             self.hand_back(HandBack::NoLandingSite, false);
@@ -473,10 +497,44 @@ impl Executive {
             self.hand_back(HandBack::NoLandingSite, false);
             return;
         };
-        let wind = self.wind_ne_mps(&ctx, state);
         self.context = Some(Arc::new(ctx));
         self.stage = Stage::Planning;
         self.queue_plan(start, wind, PlanReason::Failure);
+    }
+
+    /// The autopilot's rally list, as the next failure will plan over it
+    /// (downloaded by the session, `link::mission`). A glide under way
+    /// keeps the candidates it started with.
+    pub fn set_rally_points(&mut self, points: Vec<RallyPoint>) {
+        self.rally_points = points;
+    }
+
+    pub fn rally_points(&self) -> &[RallyPoint] {
+        &self.rally_points
+    }
+
+    /// The rally points that make landing fields now (home's elevation as
+    /// the state has it); each one refused is said once, with why.
+    fn rally_fields(&mut self, state: &VehicleState) -> Vec<RallyField> {
+        if self.rally_points.is_empty() {
+            return Vec::new();
+        }
+        let Some(home_m) = context::home_amsl_m(state) else {
+            tracing::warn!("rally points known but not home's elevation: they cannot be placed");
+            return Vec::new();
+        };
+        let mut fields = Vec::new();
+        for p in &self.rally_points {
+            match RallyField::from_point(p, home_m, &self.params.sites) {
+                Ok(f) => fields.push(f),
+                Err(e) => {
+                    tracing::warn!(error = %e, "rally point not used as a landing field");
+                    let note = json!({ "site": p.name(), "why": e.to_string() });
+                    self.notes.push(("rally_point_refused", note));
+                }
+            }
+        }
+        fields
     }
 
     // ----- plans --------------------------------------------------------

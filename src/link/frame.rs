@@ -279,6 +279,11 @@ impl FrameEncoder {
         }
     }
 
+    /// Who the frames are from.
+    pub fn addr(&self) -> ComponentAddr {
+        self.source
+    }
+
     /// Signs every frame from now on.
     pub fn sign_with(&mut self, signing: std::sync::Arc<super::signing::Signing>) {
         self.signing = Some(signing);

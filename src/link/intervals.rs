@@ -67,8 +67,8 @@ fn spec(name: &'static str, rate_hz: f64, optional: bool) -> StreamSpec {
 /// The streams the daemon needs from an autopilot of this flavour. Message
 /// choice follows what each autopilot actually sends (../shared/autopilots/):
 /// ArduPlane has RAW_IMU and SCALED_IMU2 but SCALED_IMU/HIGHRES_IMU in no
-/// stream group; PX4 refuses RAW_IMU and has HIGHRES_IMU, no WIND, and RPM
-/// only as RAW_RPM.
+/// stream group; PX4 refuses RAW_IMU and has HIGHRES_IMU, its wind as
+/// WIND_COV (no WIND), and RPM only as RAW_RPM.
 pub fn streams_for(flavour: Flavour, t: &TelemetryParams) -> Vec<StreamSpec> {
     let s = spec;
     let mut v = vec![
@@ -95,6 +95,8 @@ pub fn streams_for(flavour: Flavour, t: &TelemetryParams) -> Vec<StreamSpec> {
             s("HIGHRES_IMU", t.imu_rate_hz, false),
             s("SCALED_IMU", t.imu_rate_hz, true),
             s("RAW_RPM", t.rpm_rate_hz, true),
+            // PX4's wind estimate (WIND is ArduPilot's).
+            s("WIND_COV", t.wind_rate_hz, true),
         ]),
         Flavour::Other(_) => v.extend([
             s("SCALED_IMU", t.imu_rate_hz, true),

@@ -6,6 +6,7 @@ pub mod conn;
 pub mod frame;
 pub mod ids;
 pub mod intervals;
+pub mod mission;
 pub mod peer;
 pub mod signing;
 pub mod tlog;

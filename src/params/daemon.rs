@@ -21,6 +21,7 @@ pub struct DaemonParams {
     pub control: ControlParams,
     pub planner: PlannerParams,
     pub executive: ExecutiveParams,
+    pub sites: SitesParams,
     /// Where the file was read from; relative paths inside it resolve here.
     #[serde(skip)]
     pub source: PathBuf,
@@ -205,6 +206,47 @@ pub struct ExecutiveParams {
     pub abandon_at_once_miss_m: f64,
     /// A site left earlier is taken again once feasible this many re-plans running.
     pub take_back_after_replans: u32,
+}
+
+/// Candidate sites kept on the autopilot: its rally points, downloaded
+/// with the MAVLink mission protocol (`link::mission`) and flown as
+/// landing fields (`rally`).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SitesParams {
+    /// Download the autopilot's rally points and plan over them too.
+    pub use_rally_points: bool,
+    /// The list is downloaded again this long after the last attempt, s.
+    pub rally_refresh_s: f64,
+    /// A request of the mission protocol unanswered this long is sent
+    /// again, s (the protocol recommends 1.5 s).
+    pub rally_request_timeout_s: f64,
+    /// Re-sends of one request before the download is given up.
+    pub rally_retries: u32,
+    /// A rally field's length and width, m: the open ground the point marks,
+    /// centred on it; the landing direction is the planner's (into the wind).
+    pub rally_field_length_m: f64,
+    pub rally_field_width_m: f64,
+    /// Ground kept clear of the field's edges on every side (fences,
+    /// ditches, rough margins), m: the usable surface is the field less this.
+    pub rally_surface_margin_m: f64,
+    /// What a rally point's altitude means.
+    pub rally_altitude: RallyAltitude,
+    /// With `rally_altitude = "elevation"`: a point more than this above
+    /// home is refused (its altitude is almost surely the loiter altitude
+    /// the autopilot's RTL flies there, not the ground), m.
+    pub rally_max_above_home_m: f64,
+}
+
+/// What a rally point's altitude is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RallyAltitude {
+    /// The ground's elevation, in the item's frame (AMSL, or above home).
+    Elevation,
+    /// The altitude the autopilot's RTL loiters at (ArduPilot's and PX4's
+    /// meaning); the ground is taken at home's elevation (flat terrain).
+    Loiter,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -752,6 +794,65 @@ impl DaemonParams {
             "",
             1,
             20,
+        );
+        let r = &self.sites;
+        c.range("sites.rally_refresh_s", r.rally_refresh_s, "s", 2.0, 3600.0);
+        c.range(
+            "sites.rally_request_timeout_s",
+            r.rally_request_timeout_s,
+            "s",
+            0.1,
+            10.0,
+        );
+        c.range_int("sites.rally_retries", r.rally_retries.into(), "", 0, 20);
+        c.range(
+            "sites.rally_field_length_m",
+            r.rally_field_length_m,
+            "m",
+            50.0,
+            5000.0,
+        );
+        c.range(
+            "sites.rally_field_width_m",
+            r.rally_field_width_m,
+            "m",
+            10.0,
+            1000.0,
+        );
+        c.range(
+            "sites.rally_surface_margin_m",
+            r.rally_surface_margin_m,
+            "m",
+            0.0,
+            200.0,
+        );
+        // The usable surface must remain a field a landing fits on.
+        if r.rally_field_width_m - 2.0 * r.rally_surface_margin_m < 5.0 {
+            c.invalid(
+                "sites.rally_surface_margin_m",
+                r.rally_surface_margin_m,
+                format!(
+                    "leaves less than 5 m of the {} m field width (sites.rally_field_width_m)",
+                    r.rally_field_width_m
+                ),
+            );
+        }
+        if r.rally_field_length_m - 2.0 * r.rally_surface_margin_m < 40.0 {
+            c.invalid(
+                "sites.rally_surface_margin_m",
+                r.rally_surface_margin_m,
+                format!(
+                    "leaves less than 40 m of the {} m field length (sites.rally_field_length_m)",
+                    r.rally_field_length_m
+                ),
+            );
+        }
+        c.range(
+            "sites.rally_max_above_home_m",
+            r.rally_max_above_home_m,
+            "m",
+            0.0,
+            5000.0,
         );
         c.finish()
     }

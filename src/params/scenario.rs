@@ -35,11 +35,52 @@ pub struct Scenario {
     pub manoeuvres: Vec<Manoeuvre>,
     #[serde(rename = "site", default)]
     pub sites: Vec<SiteSpec>,
+    /// The rally points the aircraft's autopilot keeps (the bridge's faces
+    /// serve them through the mission protocol, as ArduPlane and PX4 do).
+    #[serde(rename = "rally", default)]
+    pub rally: Vec<RallySpec>,
     /// Optional: a pilot takes over at a given time (tests hand-back).
     #[serde(default)]
     pub pilot: Option<PilotAction>,
     #[serde(skip)]
     pub source: PathBuf,
+}
+
+/// A rally point of the scenario's autopilot, on open ground that can be
+/// landed on in any direction (the bridge's judge: a field `length_m` long
+/// and `width_m` wide, centred on the point, whichever way it is landed).
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RallySpec {
+    pub north_m: f64,
+    pub east_m: f64,
+    /// The ground's height above the origin; default the terrain's.
+    pub height_m: Option<f64>,
+    /// The open ground, m; default 400 × 50.
+    pub length_m: Option<f64>,
+    pub width_m: Option<f64>,
+}
+
+/// A rally field's size when the scenario gives none, m.
+pub const DEFAULT_RALLY_FIELD_M: (f64, f64) = (400.0, 50.0);
+
+impl RallySpec {
+    /// Where the point is, on the ground (`terrain_height_m` unless given).
+    pub fn ground(&self, terrain_height_m: f64) -> LocalPosition {
+        LocalPosition {
+            north_m: self.north_m,
+            east_m: self.east_m,
+            height_m: self.height_m.unwrap_or(terrain_height_m),
+        }
+    }
+
+    /// The field's length and width, m.
+    pub fn size_m(&self) -> (f64, f64) {
+        (
+            self.length_m.unwrap_or(DEFAULT_RALLY_FIELD_M.0),
+            self.width_m.unwrap_or(DEFAULT_RALLY_FIELD_M.1),
+        )
+    }
 }
 
 /// A pilot's mode change ordered by the scenario (the bridge performs it).
@@ -439,8 +480,23 @@ impl Scenario {
             -180.0,
             180.0,
         );
-        if self.sites.is_empty() {
-            c.invalid("site", "(none)", "a scenario needs at least one [[site]]");
+        if self.sites.is_empty() && self.rally.is_empty() {
+            c.invalid(
+                "site",
+                "(none)",
+                "a scenario needs at least one [[site]] or [[rally]] point",
+            );
+        }
+        for (i, r) in self.rally.iter().enumerate() {
+            let k = |f: &str| format!("rally[{i}].{f}");
+            c.range(&k("north_m"), r.north_m, "m", -500_000.0, 500_000.0);
+            c.range(&k("east_m"), r.east_m, "m", -500_000.0, 500_000.0);
+            if let Some(h) = r.height_m {
+                c.range(&k("height_m"), h, "m", -1000.0, 9000.0);
+            }
+            let (l, w) = r.size_m();
+            c.range(&k("length_m"), l, "m", 20.0, 10_000.0);
+            c.range(&k("width_m"), w, "m", 2.0, 1000.0);
         }
         resolve_sites(
             &mut c,

@@ -578,6 +578,49 @@ impl Candidate {
         }
     }
 
+    /// A field (open ground with no runway of its own, a rally point's)
+    /// centred on `centre_ne_m`, laid along `heading_rad`: landed that way
+    /// (`name`) and the other ("<name> (reverse)"), as a strip landable
+    /// both ways.
+    pub fn both_ways_on_field(
+        name: &str,
+        centre_ne_m: Vector2<f64>,
+        height_m: f64,
+        heading_rad: f64,
+        length_m: f64,
+        width_m: f64,
+    ) -> Vec<Self> {
+        let dir = crate::guidance::carrot::unit(heading_rad);
+        let forward = Self {
+            name: name.to_string(),
+            runway: Runway {
+                threshold_ne_m: centre_ne_m - 0.5 * length_m * dir,
+                height_m,
+                heading_rad: crate::units::wrap_2pi(heading_rad),
+                length_m,
+                width_m,
+            },
+            cost_s: 0.0,
+        };
+        let mut both = vec![forward.clone()];
+        both.push(forward.reversed());
+        both
+    }
+
+    /// The same strip landed from its far end ("<name> (reverse)").
+    fn reversed(&self) -> Self {
+        let r = self.runway;
+        Self {
+            name: format!("{} (reverse)", self.name),
+            runway: Runway {
+                threshold_ne_m: r.threshold_ne_m + r.length_m * r.dir(),
+                heading_rad: crate::units::wrap_2pi(r.heading_rad + std::f64::consts::PI),
+                ..r
+            },
+            cost_s: self.cost_s,
+        }
+    }
+
     /// The site as a candidate, and, for a site that may be landed the other
     /// way, the same strip from its far end ("<name> (reverse)").
     pub fn all_from_site(
@@ -589,16 +632,7 @@ impl Candidate {
         if !site.reciprocal {
             return vec![forward];
         }
-        let r = forward.runway;
-        let reverse = Self {
-            name: format!("{} (reverse)", forward.name),
-            runway: Runway {
-                threshold_ne_m: r.threshold_ne_m + r.length_m * r.dir(),
-                heading_rad: crate::units::wrap_2pi(r.heading_rad + std::f64::consts::PI),
-                ..r
-            },
-            cost_s: forward.cost_s,
-        };
+        let reverse = forward.reversed();
         vec![forward, reverse]
     }
 }

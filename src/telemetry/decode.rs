@@ -458,6 +458,20 @@ impl TelemetryDecoder {
                 let t = self.now_s();
                 Ok(Self::store(&mut self.state.wind, wind, t, &mut self.stats))
             }
+            // PX4's estimate (ArduPilot sends WIND): the air's velocity,
+            // north, east, down, where it blows to; NaN while it has none.
+            M::WIND_COV(w) => {
+                let v = [w.wind_x, w.wind_y, w.wind_z].map(f64::from);
+                finite(&v)?;
+                within(v[0].hypot(v[1]) < 150.0 && v[2].abs() < 50.0)?;
+                let wind = Wind {
+                    vel_ned_mps: Vector3::new(v[0], v[1], v[2]),
+                    from_rad: wrap_2pi((-v[1]).atan2(-v[0])),
+                    speed_horizontal_mps: v[0].hypot(v[1]),
+                };
+                let t = self.now_s();
+                Ok(Self::store(&mut self.state.wind, wind, t, &mut self.stats))
+            }
             M::RPM(r) => self.rpm(f64::from(r.rpm1), RpmSource::Rpm),
             M::EFI_STATUS(e) => self.rpm(f64::from(e.rpm), RpmSource::EfiStatus),
             // ArduPilot sends this at 1 Hz even with no ESC telemetry, all zeros:
