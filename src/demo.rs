@@ -288,6 +288,11 @@ fn print_event(e: &Event) {
     let d = &e.detail;
     let line = match e.event {
         "connected" => format!("connected to the autopilot ({})", d["flavour"]),
+        "rally_points_loaded" => format!(
+            "{} rally points read from the autopilot (mission protocol): landing fields too",
+            d["count"]
+        ),
+        "rally_points_unavailable" => format!("the autopilot's rally list: {}", d["why"]),
         "engine_failure" => format!(
             "ENGINE FAILURE declared (confidence {}, rpm {})",
             d["confidence"], d["evidence"]["rpm"]

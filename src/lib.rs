@@ -5,6 +5,7 @@
 //! [`guidance`], [`control`], [`planner`]) have no I/O and no clock of their
 //! own; [`daemon`], [`sim`] and the binaries are the thin edges.
 
+pub mod airports;
 pub mod audit;
 pub mod control;
 pub mod daemon;

@@ -107,6 +107,36 @@ enum Command {
         #[arg(long, default_value = "landing.svg")]
         svg: PathBuf,
     },
+    /// Write a sites file from OurAirports' runways.csv: one site per runway
+    /// end whose landing threshold lies near a point. Skipped rows are listed
+    /// on stderr with their line, then a summary.
+    Sites {
+        /// OurAirports' runways.csv (https://ourairports.com/data/).
+        #[arg(long = "ourairports", value_name = "RUNWAYS_CSV")]
+        ourairports: PathBuf,
+        /// OurAirports' airports.csv: airport names, the elevation of ends
+        /// that have none, closed airports.
+        #[arg(long, value_name = "AIRPORTS_CSV")]
+        airports: Option<PathBuf>,
+        /// Centre of the area, degrees, e.g. 40.70,-74.00.
+        #[arg(long, value_name = "LAT,LON", allow_hyphen_values = true)]
+        near: String,
+        /// Keep runway ends whose landing threshold lies within this
+        /// great-circle distance of --near, km.
+        #[arg(long)]
+        radius_km: f64,
+        /// Drop runway ends with less length available for landing (after a
+        /// displaced threshold), m.
+        #[arg(long)]
+        min_length_m: Option<f64>,
+        /// Accepted surfaces: comma-separated word prefixes, matched
+        /// case-insensitively (replaces the default set; * = any but water).
+        #[arg(long, value_name = "LIST")]
+        surface: Option<String>,
+        /// Write the sites file here instead of stdout.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Validate a parameter file (and the profile and sites it names).
     Check {
         #[arg(long)]
@@ -144,6 +174,8 @@ enum CliError {
     Demo(#[from] masc::demo::DemoError),
     #[error(transparent)]
     Signing(#[from] masc::link::signing::SigningError),
+    #[error(transparent)]
+    Sites(#[from] masc::airports::SitesError),
 }
 
 fn parse_overrides(raw: &[String]) -> Result<Vec<(String, String)>, CliError> {
@@ -394,6 +426,23 @@ fn real_main(command: Command) -> Result<(), CliError> {
             );
             Ok(())
         }
+        Command::Sites {
+            ourairports,
+            airports,
+            near,
+            radius_km,
+            min_length_m,
+            surface,
+            out,
+        } => {
+            let filter = masc::airports::Filter::from_cli(
+                &near,
+                radius_km,
+                min_length_m,
+                surface.as_deref(),
+            )?;
+            write_sites(&ourairports, airports.as_deref(), &filter, out.as_deref())
+        }
         Command::Sim {
             params,
             scenario,
@@ -421,6 +470,92 @@ fn real_main(command: Command) -> Result<(), CliError> {
                 print_report(&run.report);
             }
             Ok(())
+        }
+    }
+}
+
+/// `masc sites`: OurAirports' CSV files → a sites file, the skipped rows
+/// and a summary on stderr.
+fn write_sites(
+    runways: &Path,
+    airports: Option<&Path>,
+    filter: &masc::airports::Filter,
+    out: Option<&Path>,
+) -> Result<(), CliError> {
+    use masc::airports as db;
+    let read = |path: &Path| {
+        std::fs::read_to_string(path).map_err(|source| CliError::Read {
+            path: path.to_path_buf(),
+            source,
+        })
+    };
+    let airports_db = match airports {
+        Some(path) => {
+            let name = path.display().to_string();
+            let parsed = db::parse_airports(&read(path)?, &name)?;
+            report_skips(&name, &parsed.skips);
+            Some(parsed)
+        }
+        None => None,
+    };
+    let runways_name = runways.display().to_string();
+    let ex = db::extract_sites(&read(runways)?, &runways_name, airports_db.as_ref(), filter)?;
+    report_skips(&runways_name, &ex.skips);
+    ex.require_sites()?;
+    // A clock before 1970 only spoils the header's date.
+    let unix_s = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let text = db::render_toml(
+        &ex,
+        &db::Provenance {
+            runways_file: runways_name.clone(),
+            airports_file: airports.map(|p| p.display().to_string()),
+            generated_utc: db::format_utc(unix_s),
+        },
+    );
+    let target = match out {
+        Some(path) => {
+            std::fs::write(path, &text).map_err(|source| CliError::Write {
+                path: path.to_path_buf(),
+                source,
+            })?;
+            // Proof that `masc run --sites` will take it, before anyone relies on it.
+            SiteSet::load(path)?;
+            path.display().to_string()
+        }
+        None => {
+            print!("{text}");
+            "stdout".to_string()
+        }
+    };
+    eprintln!(
+        "masc sites: {} sites written to {target} from {} rows of {runways_name}; skipped: {}",
+        ex.sites.len(),
+        ex.rows,
+        ex.summary()
+    );
+    Ok(())
+}
+
+/// One stderr line per skipped row or runway end (`file: line N: what: why`),
+/// at most [`masc::airports::LISTED_PER_REASON`] per reason; ends outside the
+/// radius are only counted in the summary.
+fn report_skips(file: &str, skips: &[masc::airports::Skip]) {
+    let mut listed: std::collections::BTreeMap<&str, usize> = Default::default();
+    for s in skips.iter().filter(|s| s.reason.listed()) {
+        let n = listed.entry(s.reason.kind()).or_default();
+        *n += 1;
+        if *n <= masc::airports::LISTED_PER_REASON {
+            eprintln!("{file}: {s}; skipped");
+        }
+    }
+    for (kind, n) in listed {
+        if n > masc::airports::LISTED_PER_REASON {
+            eprintln!(
+                "{file}: … and {} more skipped: {kind}",
+                n - masc::airports::LISTED_PER_REASON
+            );
         }
     }
 }

@@ -352,6 +352,33 @@ fn px4_recording_decodes_with_highres_imu_and_no_rpm() {
         s.home.is_some() && s.position.unwrap().value.ned_m.is_some(),
         "PX4 sent HOME_POSITION"
     );
+    // PX4's wind comes as WIND_COV (SIH flies in calm air: under 0.3 m/s).
+    let w = s.wind.expect("the wind from WIND_COV").value;
+    assert!(w.speed_horizontal_mps < 0.3, "{w:?}");
+}
+
+#[test]
+fn wind_cov_is_the_airs_velocity_where_it_blows_to_and_nan_is_no_estimate() {
+    let mut d = TelemetryDecoder::new(Flavour::Px4, &common::params().telemetry);
+    let cov = |x: f32, y: f32| {
+        MavMessage::WIND_COV(m::WIND_COV_DATA {
+            time_usec: 36_732_000,
+            wind_x: x,
+            wind_y: y,
+            var_horiz: 0.6,
+            ..Default::default()
+        })
+    };
+    // Air moving west (negative east) at 5 m/s: a wind from the east.
+    d.apply(&cov(0.0, -5.0));
+    let w = d.state().wind.unwrap().value;
+    assert!((w.vel_ned_mps.y + 5.0).abs() < 1e-6 && w.vel_ned_mps.x.abs() < 1e-9);
+    assert!((w.from_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-6);
+    assert!((w.speed_horizontal_mps - 5.0).abs() < 1e-6);
+    // PX4 sends NaN while it has no estimate: refused, the last one stays.
+    d.apply(&cov(f32::NAN, f32::NAN));
+    assert!((d.state().wind.unwrap().value.vel_ned_mps.y + 5.0).abs() < 1e-6);
+    assert!(d.stats().rejected_nonfinite >= 1);
 }
 
 #[test]

@@ -727,3 +727,58 @@ fn with_no_sites_file_the_daemon_lands_on_a_rally_field_into_the_wind_on_both_fa
         );
     }
 }
+
+/// The rally-fields scenario flown with the daemon's own sites file as well
+/// (`planner.sites_file` of the SITL parameters) and `overrides`.
+fn rally_with_sites_file(overrides: &[(&str, &str)]) -> LoopRun {
+    use masc::params::{DaemonParams, SiteSet};
+    let scenario_path = root().join("params/scenarios/arduplane-sitl-rally-fields.toml");
+    let scenario = Scenario::load(&scenario_path).unwrap();
+    let profile = AircraftProfile::load(&mavlink_bridge::profile_path(
+        &scenario_path,
+        &scenario.aircraft,
+        None,
+    ))
+    .unwrap();
+    let overrides: Vec<(String, String)> = overrides
+        .iter()
+        .map(|(k, v)| (k.to_string(), v.to_string()))
+        .collect();
+    let p = DaemonParams::load(&root().join(SITL), &overrides).unwrap();
+    let daemon_profile = AircraftProfile::load(&p.aircraft_path()).unwrap();
+    let sites = SiteSet::load(&p.sites_path().unwrap()).unwrap();
+    let session = masc::daemon::Session::with_aircraft(p, daemon_profile, Some(sites));
+    let bridge = mavlink_bridge::world::Bridge::new(scenario, profile, &BridgeOptions::default());
+    fly(bridge, session)
+}
+
+#[test]
+fn rally_fields_are_weighed_with_the_sites_files_sites_and_can_be_switched_off() {
+    let r = rally_with_sites_file(&[]);
+    let sel = event(&r, "site_selected").unwrap();
+    let names: Vec<&str> = sel.detail["sites"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["site"].as_str().unwrap())
+        .collect();
+    for want in [
+        "cmac-west-field",
+        "cmac-north-strip",
+        "rally 1",
+        "rally 1 (reverse)",
+        "rally 3",
+    ] {
+        assert!(names.contains(&want), "{want} in {names:?}");
+    }
+    // Switched off: no download is even asked for; the file's sites alone.
+    let r = rally_with_sites_file(&[("sites.use_rally_points", "false")]);
+    assert_eq!(r.face.rally_list_requests, 0);
+    assert!(event(&r, "rally_points_loaded").is_none());
+    let sel = event(&r, "site_selected").unwrap();
+    assert!(sel.detail["sites"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|s| !s["site"].as_str().unwrap().starts_with("rally")));
+}
