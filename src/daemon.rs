@@ -26,7 +26,7 @@ use crate::link::{
     ComponentAddr, ComponentId, Frame, FrameEncoder, MavMessage, PeerTracker, SystemId,
 };
 use crate::params::{AircraftProfile, DaemonParams, SiteSet};
-use crate::rally::{RallyField, RallySync, SyncEvent};
+use crate::rally::{RallySync, SyncEvent};
 use crate::telemetry::{TelemetryDecoder, TelemetryEvent, VehicleState};
 
 /// How often timers (heartbeat loss, interval requests) are polled.
@@ -361,8 +361,16 @@ impl Session {
         if !self.peer.is_alive() {
             return out;
         }
+        // New downloads wait while a glide is flown (it keeps its
+        // candidates, and the link is its own).
+        let gliding = self.executive.as_ref().is_some_and(|ex| {
+            matches!(
+                ex.stage(),
+                crate::executive::Stage::Planning | crate::executive::Stage::Gliding
+            )
+        });
         if let Some(r) = self.rally.as_mut() {
-            let (msgs, event) = r.poll(now);
+            let (msgs, event) = r.poll(now, !gliding);
             for m in msgs {
                 out.push(self.encoder.encode(&m));
             }
@@ -437,8 +445,8 @@ impl Session {
                 if let Some(im) = self.intervals.as_mut() {
                     im.restart(now);
                 }
-                if let Some(r) = self.rally.as_mut() {
-                    r.refresh_now(now);
+                if let Some(cancel) = self.rally.as_mut().and_then(|r| r.refresh_now(now)) {
+                    self.outbox.push(self.encoder.encode(&cancel));
                 }
             }
             PeerEvent::HeartbeatRegained { silent_for } => {
@@ -451,8 +459,8 @@ impl Session {
                 if let Some(im) = self.intervals.as_mut() {
                     im.restart(now);
                 }
-                if let Some(r) = self.rally.as_mut() {
-                    r.refresh_now(now);
+                if let Some(cancel) = self.rally.as_mut().and_then(|r| r.refresh_now(now)) {
+                    self.outbox.push(self.encoder.encode(&cancel));
                 }
                 self.emit(
                     "link_regained",
@@ -491,47 +499,61 @@ impl Session {
                 skipped,
                 first,
             } => {
+                // Home's elevation may not be known yet (HOME_POSITION comes
+                // at 0.5 Hz): then the fields are judged at the failure.
                 let home_m = self
                     .state()
                     .and_then(crate::executive::context::home_amsl_m);
+                let judged = home_m.map(|h| crate::rally::fields(&points, h, &self.params.sites));
                 let listed: Vec<_> = points
                     .iter()
                     .map(|p| {
-                        let field = home_m
-                            .map(|h| RallyField::from_point(p, h, &self.params.sites));
+                        let name = p.name();
+                        let field = judged
+                            .as_ref()
+                            .and_then(|(ok, _)| ok.iter().find(|f| f.name == name));
+                        let refused = judged
+                            .as_ref()
+                            .and_then(|(_, no)| no.iter().find(|e| e.site() == name));
                         json!({
-                            "site": p.name(),
+                            "site": name,
                             "lat_deg": p.lat_deg,
                             "lon_deg": p.lon_deg,
                             "alt_m": p.alt_m,
                             "alt_ref": p.alt_ref,
-                            "elevation_m": field.as_ref().and_then(|f| f.as_ref().ok()).map(|f| f.elevation_m),
-                            "refused": field.as_ref().and_then(|f| f.as_ref().err()).map(ToString::to_string),
+                            "elevation_m": field.map(|f| f.centre.alt_m),
+                            "refused": refused.map(ToString::to_string),
                         })
                     })
                     .collect();
-                let skipped: Vec<String> = skipped.iter().map(ToString::to_string).collect();
                 for why in &skipped {
                     tracing::warn!(why = %why, "rally list item skipped");
                 }
+                for why in judged.iter().flat_map(|(_, no)| no) {
+                    tracing::warn!(why = %why, "rally point not usable as a landing field");
+                }
+                let n = points.len();
+                let refused = skipped.len() + judged.as_ref().map_or(0, |(_, no)| no.len());
                 tracing::info!(
-                    count = points.len(),
+                    count = n,
+                    refused,
                     changed = !first,
                     "rally points loaded from the autopilot"
                 );
-                let n = points.len();
+                let usable = judged.as_ref().map_or(n, |(ok, _)| ok.len());
+                let text = match (first, refused) {
+                    (true, 0) => format!("{usable} rally fields loaded"),
+                    (false, 0) => format!("rally list changed: {usable} fields"),
+                    (_, r) => format!("{usable} rally fields, {r} refused"),
+                };
                 if let Some(ex) = self.executive.as_mut() {
                     ex.set_rally_points(points);
-                    let text = if first {
-                        format!("MASC: {n} rally fields loaded")
-                    } else {
-                        format!("MASC: rally list changed, {n} fields")
-                    };
                     ex.announce(MavSeverity::MAV_SEVERITY_INFO, &text);
                 }
+                let skipped: Vec<String> = skipped.iter().map(ToString::to_string).collect();
                 self.emit(
                     "rally_points_loaded",
-                    json!({ "count": n, "changed": !first, "points": listed, "skipped": skipped }),
+                    json!({ "count": n, "usable": usable, "changed": !first, "points": listed, "skipped": skipped }),
                 );
             }
             SyncEvent::Unavailable {
@@ -541,10 +563,7 @@ impl Session {
                 tracing::warn!(error = %error, "cannot read the autopilot's rally list; the sites known so far still count");
                 if first_of_streak {
                     if let Some(ex) = self.executive.as_mut() {
-                        ex.announce(
-                            MavSeverity::MAV_SEVERITY_WARNING,
-                            "MASC: rally list unreadable",
-                        );
+                        ex.announce(MavSeverity::MAV_SEVERITY_WARNING, "rally list unreadable");
                     }
                 }
                 let kept = self.rally.as_ref().map_or(0, |r| r.points().len());
@@ -636,8 +655,8 @@ impl Session {
                 if let Some(im) = self.intervals.as_mut() {
                     im.restart(now);
                 }
-                if let Some(r) = self.rally.as_mut() {
-                    r.refresh_now(now);
+                if let Some(cancel) = self.rally.as_mut().and_then(|r| r.refresh_now(now)) {
+                    self.outbox.push(self.encoder.encode(&cancel));
                 }
                 self.emit(
                     "vehicle_rebooted",

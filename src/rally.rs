@@ -76,6 +76,8 @@ pub enum ItemRefused {
         lat_deg: f64,
         lon_deg: f64,
     },
+    #[error("item {seq} has altitude {alt_m} m: not a number")]
+    Altitude { seq: u16, alt_m: f32 },
 }
 
 impl RallyPoint {
@@ -110,10 +112,11 @@ impl RallyPoint {
         let lat_deg = f64::from(item.x) * 1e-7;
         let lon_deg = f64::from(item.y) * 1e-7;
         let alt_m = f64::from(item.z);
-        let placed = lat_deg.abs() <= 90.0
-            && lon_deg.abs() <= 180.0
-            && !(item.x == 0 && item.y == 0)
-            && alt_m.is_finite();
+        if !alt_m.is_finite() {
+            return Err(ItemRefused::Altitude { seq, alt_m: item.z });
+        }
+        let placed =
+            lat_deg.abs() <= 90.0 && lon_deg.abs() <= 180.0 && !(item.x == 0 && item.y == 0);
         if !placed {
             return Err(ItemRefused::Position {
                 seq,
@@ -136,12 +139,21 @@ impl RallyPoint {
 pub enum FieldRefused {
     #[error("{name}: its altitude is above the terrain, and the terrain's elevation is not known here (set sites.rally_altitude = \"loiter\" to take home's)")]
     TerrainFrame { name: String },
-    #[error("{name}: {above_home_m:.0} m above home, more than sites.rally_max_above_home_m ({max_m:.0} m): a loiter altitude, not the ground? (set sites.rally_altitude = \"loiter\" if so)")]
-    TooHigh {
+    #[error("{name}: its ground would be {above_home_m:+.0} m from home's elevation, more than sites.rally_max_from_home_m ({max_m:.0} m): a loiter altitude (or 0 meant as the ground), not the ground's elevation? (set sites.rally_altitude = \"loiter\" if so)")]
+    FarFromHome {
         name: String,
         above_home_m: f64,
         max_m: f64,
     },
+}
+
+impl FieldRefused {
+    /// The rally point refused ("rally 2").
+    pub fn site(&self) -> &str {
+        match self {
+            FieldRefused::TerrainFrame { name } | FieldRefused::FarFromHome { name, .. } => name,
+        }
+    }
 }
 
 /// A rally point made a landing field: the usable surface, centred on the
@@ -150,10 +162,9 @@ pub enum FieldRefused {
 pub struct RallyField {
     pub name: String,
     pub point: RallyPoint,
-    /// The field's centre; `alt_m` is the ground's elevation, AMSL.
+    /// The field's centre on the ground (`alt_m`: its elevation, AMSL).
     #[serde(skip)]
     pub centre: Geodetic,
-    pub elevation_m: f64,
     /// The usable surface (the field less the margin), m.
     pub length_m: f64,
     pub width_m: f64,
@@ -164,7 +175,10 @@ impl RallyField {
     ///
     /// # Errors
     /// An altitude above the terrain (unknown offline), or an elevation
-    /// more than `rally_max_above_home_m` above home.
+    /// more than `rally_max_from_home_m` above or below home's: a loiter
+    /// altitude taken for the ground would have the aircraft flare in the
+    /// air, an AMSL altitude of 0 typed for "on the ground" would plan the
+    /// field hundreds of metres below the real one.
     pub fn from_point(
         point: &RallyPoint,
         home_amsl_m: f64,
@@ -180,18 +194,17 @@ impl RallyField {
             }
         };
         let above_home_m = elevation_m - home_amsl_m;
-        if p.rally_altitude == RallyAltitude::Elevation && above_home_m > p.rally_max_above_home_m {
-            return Err(FieldRefused::TooHigh {
+        if above_home_m.abs() > p.rally_max_from_home_m {
+            return Err(FieldRefused::FarFromHome {
                 name,
                 above_home_m,
-                max_m: p.rally_max_above_home_m,
+                max_m: p.rally_max_from_home_m,
             });
         }
         Ok(Self {
             name,
             point: *point,
             centre: Geodetic::from_deg(point.lat_deg, point.lon_deg, elevation_m),
-            elevation_m,
             length_m: p.rally_field_length_m - 2.0 * p.rally_surface_margin_m,
             width_m: p.rally_field_width_m - 2.0 * p.rally_surface_margin_m,
         })
@@ -225,14 +238,31 @@ impl RallyField {
 /// `way_in_ne` (from the aircraft to the field), true, [0, 2π).
 pub fn landing_heading_rad(wind_ne_mps: [f64; 2], way_in_ne: Vector2<f64>) -> f64 {
     let [wn, we] = wind_ne_mps;
-    let h = if wn.hypot(we) >= CALM_WIND_MPS {
-        (-we).atan2(-wn)
-    } else if way_in_ne.norm() > 1.0 {
-        way_in_ne.y.atan2(way_in_ne.x)
-    } else {
-        0.0
-    };
-    crate::units::wrap_2pi(h)
+    if wn.hypot(we) >= CALM_WIND_MPS {
+        return crate::units::wind_from_rad(wind_ne_mps);
+    }
+    if way_in_ne.norm() > 1.0 {
+        return crate::units::wrap_2pi(way_in_ne.y.atan2(way_in_ne.x));
+    }
+    0.0
+}
+
+/// The fields `points` make with home at `home_amsl_m`, and the points
+/// refused, with why.
+pub fn fields(
+    points: &[RallyPoint],
+    home_amsl_m: f64,
+    p: &SitesParams,
+) -> (Vec<RallyField>, Vec<FieldRefused>) {
+    let mut fields = Vec::with_capacity(points.len());
+    let mut refused = Vec::new();
+    for point in points {
+        match RallyField::from_point(point, home_amsl_m, p) {
+            Ok(f) => fields.push(f),
+            Err(e) => refused.push(e),
+        }
+    }
+    (fields, refused)
 }
 
 /// The rally list kept in step with the autopilot's: downloaded at once,
@@ -258,6 +288,8 @@ pub struct SyncStats {
     pub downloads: u64,
     pub failures: u64,
     pub changes: u64,
+    /// Requests sent again (lost answers).
+    pub resent: u64,
 }
 
 /// What a download brought.
@@ -304,21 +336,24 @@ impl RallySync {
     }
 
     /// Download again now (the autopilot rebooted or came back: its list
-    /// may have changed).
-    pub fn refresh_now(&mut self, now: Instant) {
-        self.download.abandon();
+    /// may have changed); returns the cancel of a download under way.
+    pub fn refresh_now(&mut self, now: Instant) -> Option<MavMessage> {
         self.next_at = Some(now);
+        self.download.abandon()
     }
 
-    /// Advances the clock: starts a download when due, re-sends or gives
-    /// up an unanswered request.
-    pub fn poll(&mut self, now: Instant) -> (Vec<MavMessage>, Option<SyncEvent>) {
-        if self.next_at.is_some_and(|t| now >= t) {
+    /// Advances the clock: starts a download when due and `may_start` (the
+    /// daemon holds new ones while it flies a glide: the list cannot
+    /// change that glide's candidates, and the link is the glide's),
+    /// re-sends or gives up an unanswered request.
+    pub fn poll(&mut self, now: Instant, may_start: bool) -> (Vec<MavMessage>, Option<SyncEvent>) {
+        if may_start && self.next_at.is_some_and(|t| now >= t) {
             self.next_at = None;
             self.stats.downloads += 1;
             return (vec![self.download.start(now)], None);
         }
         let (out, outcome) = self.download.poll(now);
+        self.stats.resent = self.download.resent;
         (out, outcome.and_then(|o| self.finish(o, now)))
     }
 
@@ -336,7 +371,7 @@ impl RallySync {
     fn finish(&mut self, outcome: Outcome, now: Instant) -> Option<SyncEvent> {
         self.next_at = Some(now + self.refresh);
         match outcome {
-            Outcome::Done { items, .. } => {
+            Outcome::Done(items) => {
                 self.failing = false;
                 let mut points = Vec::with_capacity(items.len());
                 let mut skipped = Vec::new();
@@ -386,7 +421,7 @@ mod tests {
             rally_field_width_m: 50.0,
             rally_surface_margin_m: 15.0,
             rally_altitude: alt,
-            rally_max_above_home_m: 30.0,
+            rally_max_from_home_m: 10.0,
         }
     }
 
@@ -454,7 +489,6 @@ mod tests {
         let p =
             RallyPoint::from_item(&item(0, MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT, 4.0)).unwrap();
         let f = RallyField::from_point(&p, 584.0, &params(RallyAltitude::Elevation)).unwrap();
-        assert_eq!(f.elevation_m, 588.0);
         assert_eq!(f.centre.alt_m, 588.0);
         // The surface planned on is the field less the margin on both sides.
         assert_eq!((f.length_m, f.width_m), (370.0, 20.0));
@@ -464,7 +498,7 @@ mod tests {
     fn given_a_point_amsl_then_its_altitude_is_the_elevation() {
         let p = RallyPoint::from_item(&item(0, MavFrame::MAV_FRAME_GLOBAL, 590.0)).unwrap();
         let f = RallyField::from_point(&p, 584.0, &params(RallyAltitude::Elevation)).unwrap();
-        assert_eq!(f.elevation_m, 590.0);
+        assert_eq!(f.centre.alt_m, 590.0);
     }
 
     #[test]
@@ -472,10 +506,31 @@ mod tests {
         let p = RallyPoint::from_item(&item(2, MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT, 100.0))
             .unwrap();
         let e = RallyField::from_point(&p, 584.0, &params(RallyAltitude::Elevation)).unwrap_err();
-        assert!(matches!(e, FieldRefused::TooHigh { above_home_m, .. } if above_home_m == 100.0));
+        assert!(
+            matches!(e, FieldRefused::FarFromHome { above_home_m, .. } if above_home_m == 100.0)
+        );
         assert!(e.to_string().contains("rally 3"));
         let f = RallyField::from_point(&p, 584.0, &params(RallyAltitude::Loiter)).unwrap();
-        assert_eq!(f.elevation_m, 584.0);
+        assert_eq!(f.centre.alt_m, 584.0);
+    }
+
+    #[test]
+    fn given_an_amsl_altitude_of_zero_then_refused_not_planned_below_ground() {
+        // "0" typed for "on the ground" in an AMSL frame, home at 584 m.
+        let p = RallyPoint::from_item(&item(0, MavFrame::MAV_FRAME_GLOBAL, 0.0)).unwrap();
+        let e = RallyField::from_point(&p, 584.0, &params(RallyAltitude::Elevation)).unwrap_err();
+        assert!(
+            matches!(e, FieldRefused::FarFromHome { above_home_m, .. } if above_home_m == -584.0)
+        );
+    }
+
+    #[test]
+    fn given_a_nan_altitude_then_refused_as_such() {
+        let i = item(0, MavFrame::MAV_FRAME_GLOBAL, f32::NAN);
+        assert!(matches!(
+            RallyPoint::from_item(&i),
+            Err(ItemRefused::Altitude { .. })
+        ));
     }
 
     #[test]
@@ -544,7 +599,7 @@ mod tests {
             list: &[MISSION_ITEM_INT_DATA],
             now: Instant,
         ) -> Option<SyncEvent> {
-            let (mut out, mut event) = sync.poll(now);
+            let (mut out, mut event) = sync.poll(now, true);
             while let Some(m) = out.pop() {
                 let answer = match m {
                     MavMessage::MISSION_REQUEST_LIST(_) => {
@@ -612,7 +667,7 @@ mod tests {
             let mut events = Vec::new();
             // The autopilot goes silent for two refresh periods.
             while t < t0 + Duration::from_secs(100) {
-                if let (_, Some(e)) = sync.poll(t) {
+                if let (_, Some(e)) = sync.poll(t, true) {
                     events.push(e);
                 }
                 t += Duration::from_millis(100);

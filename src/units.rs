@@ -55,9 +55,25 @@ pub fn wrap_2pi(angle_rad: f64) -> f64 {
     }
 }
 
+/// The direction a wind blows from, true, [0, 2π), given where the air
+/// moves to (`vel_ne_mps`, north and east): the heading that lands into it.
+pub fn wind_from_rad(vel_ne_mps: [f64; 2]) -> f64 {
+    let [n, e] = vel_ne_mps;
+    wrap_2pi((-e).atan2(-n))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_wind_blowing_east_comes_from_the_west() {
+        assert!((wind_from_rad([0.0, 5.0]) - 1.5 * PI).abs() < 1e-12);
+        assert!(
+            wind_from_rad([-3.0, 0.0]).abs() < 1e-12,
+            "blowing south: from the north"
+        );
+    }
 
     #[test]
     fn wrap_pi_maps_into_half_open_interval() {

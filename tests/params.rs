@@ -140,6 +140,32 @@ fn every_out_of_range_value_is_reported_at_once() {
 }
 
 #[test]
+fn rally_field_keys_are_checked_against_each_other_and_by_name() {
+    // A margin that leaves no field to land on names the key and why.
+    let text = shipped("masc.toml").replace(
+        "rally_surface_margin_m = 15.0",
+        "rally_surface_margin_m = 24.0",
+    );
+    let err = load_daemon(&text).expect_err("2 m of width left");
+    assert_eq!(err.keys(), vec!["sites.rally_surface_margin_m"]);
+    assert!(
+        err.to_string().contains("sites.rally_field_width_m"),
+        "{err}"
+    );
+    let text = shipped("masc.toml").replace(
+        "rally_altitude = \"elevation\"",
+        "rally_altitude = \"ground\"",
+    );
+    let msg = load_daemon(&text).expect_err("no such meaning").to_string();
+    assert!(msg.contains("rally_altitude"), "{msg}");
+    let text = shipped("masc.toml").replace("rally_refresh_s = 30.0", "rally_refresh_s = 0.5");
+    assert_eq!(
+        load_daemon(&text).expect_err("too often").keys(),
+        vec!["sites.rally_refresh_s"]
+    );
+}
+
+#[test]
 fn an_unknown_key_is_refused_by_name() {
     let text = shipped("masc.toml").replace("[guidance]\n", "[guidance]\nlookahed_m = 100.0\n");
     let msg = load_daemon(&text).expect_err("typo").to_string();

@@ -194,6 +194,12 @@ fn sim_lands_every_scenario_on_its_site_within_the_criteria() {
     assert!(files.len() >= 14);
     for f in files {
         let sc = Scenario::load(&f).unwrap();
+        if sc.sites.is_empty() {
+            // Rally points only: the daemon downloads them from the
+            // autopilot in flight (flown through the bridge, closed_loop.rs).
+            assert!(!sc.rally.is_empty(), "{}", sc.name);
+            continue;
+        }
         let (setup, profile) = setup_for(&sc);
         let run = masc::sim::simulate(&setup, &sc, &profile);
         let r = &run.report;

@@ -378,7 +378,11 @@ fn wind_cov_is_the_airs_velocity_where_it_blows_to_and_nan_is_no_estimate() {
     // PX4 sends NaN while it has no estimate: refused, the last one stays.
     d.apply(&cov(f32::NAN, f32::NAN));
     assert!((d.state().wind.unwrap().value.vel_ned_mps.y + 5.0).abs() < 1e-6);
-    assert!(d.stats().rejected_nonfinite >= 1);
+    assert_eq!(
+        d.stats().rejected_nonfinite,
+        0,
+        "no estimate is not a bad frame"
+    );
 }
 
 #[test]

@@ -1001,7 +1001,7 @@ impl Face {
                 let [wn, we] = t.wind_ne_mps;
                 let speed = wn.hypot(we);
                 let from = if speed > 0.01 {
-                    masc::units::wrap_2pi((-we).atan2(-wn)).to_degrees()
+                    masc::units::wind_from_rad([wn, we]).to_degrees()
                 } else {
                     0.0
                 };

@@ -28,7 +28,7 @@ use std::time::{Duration, Instant};
 
 use masc::geo::{Geodetic, LocalFrame};
 use masc::model::weather::WindSample;
-use masc::units::{wrap_2pi, wrap_pi, G_MPS2, KTS_TO_MPS};
+use masc::units::{wrap_pi, G_MPS2, KTS_TO_MPS};
 
 use crate::loops::{AttitudeLoops, LoopState};
 use crate::plant::{Demand, Plant, Truth};
@@ -404,7 +404,7 @@ impl Plant for Xplane {
             self.wind_ne_mps = wind.ne_mps;
             let [n, e] = wind.ne_mps;
             let speed_kts = n.hypot(e) / KTS_TO_MPS;
-            let from_deg = wrap_2pi((-e).atan2(-n)).to_degrees();
+            let from_deg = masc::units::wind_from_rad([n, e]).to_degrees();
             self.send(&dref(1.0, WRITTEN[7]));
             self.send(&dref(speed_kts as f32, WRITTEN[8]));
             self.send(&dref(from_deg as f32, WRITTEN[9]));

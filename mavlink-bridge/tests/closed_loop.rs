@@ -698,10 +698,9 @@ fn with_no_sites_file_the_daemon_lands_on_a_rally_field_into_the_wind_on_both_fa
                 _ => None,
             })
             .collect();
-        assert!(
-            said.iter().any(|t| t.contains("rally fields loaded")),
-            "{said:?}"
-        );
+        let loaded_text = format!("MASC: {} rally fields loaded", s.rally.len());
+        assert!(said.contains(&loaded_text), "{loaded_text} in {said:?}");
+        assert_eq!(loaded.detail["usable"], s.rally.len());
         // Planned over the rally fields, into the wind, and landed there.
         let chosen = r.intended_site().expect("a site chosen");
         assert!(

@@ -104,7 +104,7 @@ impl GlideContext {
         let airspeed_mps = match state.fresh(&state.airspeed_mps, 2.0 * stale_after_s.max(0.5)) {
             Some(v) => *v,
             None => {
-                let w = self.wind_ne_mps(state);
+                let w = reported_wind_ne_mps(state);
                 let air = [vel.x - w[0], vel.y - w[1]];
                 air[0].hypot(air[1]) / self.setup.glider.tas_factor(local.height_m)
             }
@@ -134,12 +134,6 @@ impl GlideContext {
         .iter()
         .all(|v| v.is_finite());
         finite.then_some(s)
-    }
-
-    /// The autopilot's wind estimate (north, east; where it blows to), or
-    /// calm when it sends none.
-    pub fn wind_ne_mps(&self, state: &VehicleState) -> [f64; 2] {
-        reported_wind_ne_mps(state)
     }
 }
 

@@ -432,11 +432,11 @@ impl Executive {
     }
 
     /// The wind to plan and guide with: the running mean of the autopilot's
-    /// estimate, or the context's reading of it (calm without one).
-    fn wind_ne_mps(&self, ctx: &GlideContext, state: &VehicleState) -> [f64; 2] {
+    /// estimate, or its latest (calm without one).
+    fn wind_ne_mps(&self, state: &VehicleState) -> [f64; 2] {
         self.wind_mean
             .mean_ne_mps()
-            .unwrap_or_else(|| ctx.wind_ne_mps(state))
+            .unwrap_or_else(|| context::reported_wind_ne_mps(state))
     }
 
     fn reset_to_monitoring(&mut self) {
@@ -473,10 +473,7 @@ impl Executive {
             self.hand_back(HandBack::NoLandingSite, false);
             return;
         }
-        let wind = self
-            .wind_mean
-            .mean_ne_mps()
-            .unwrap_or_else(|| context::reported_wind_ne_mps(state));
+        let wind = self.wind_ne_mps(state);
         let Some(ctx) = GlideContext::new(
             &self.params,
             &self.profile,
@@ -509,10 +506,6 @@ impl Executive {
         self.rally_points = points;
     }
 
-    pub fn rally_points(&self) -> &[RallyPoint] {
-        &self.rally_points
-    }
-
     /// The rally points that make landing fields now (home's elevation as
     /// the state has it); each one refused is said once, with why.
     fn rally_fields(&mut self, state: &VehicleState) -> Vec<RallyField> {
@@ -523,16 +516,12 @@ impl Executive {
             tracing::warn!("rally points known but not home's elevation: they cannot be placed");
             return Vec::new();
         };
-        let mut fields = Vec::new();
-        for p in &self.rally_points {
-            match RallyField::from_point(p, home_m, &self.params.sites) {
-                Ok(f) => fields.push(f),
-                Err(e) => {
-                    tracing::warn!(error = %e, "rally point not used as a landing field");
-                    let note = json!({ "site": p.name(), "why": e.to_string() });
-                    self.notes.push(("rally_point_refused", note));
-                }
-            }
+        let (fields, refused) =
+            crate::rally::fields(&self.rally_points, home_m, &self.params.sites);
+        for e in refused {
+            tracing::warn!(error = %e, "rally point not used as a landing field");
+            let note = json!({ "site": e.site(), "why": e.to_string() });
+            self.notes.push(("rally_point_refused", note));
         }
         fields
     }
@@ -1006,7 +995,7 @@ impl Executive {
         if matches!(self.authority, Authority::Suspended { .. }) {
             self.resume(t_s, now);
         }
-        let wind = self.wind_ne_mps(&ctx, state);
+        let wind = self.wind_ne_mps(state);
         let Some(glide) = self.glide.as_mut() else {
             return;
         };

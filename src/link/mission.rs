@@ -11,9 +11,15 @@
 //! The protocol's exceptions, handled as the specification says:
 //! - an unanswered request is sent again after `timeout`, at most `retries`
 //!   times, then the download fails (a timeout is not an error);
-//! - an item out of sequence is dropped and the expected one re-requested;
+//! - an item out of sequence is dropped: an earlier one (the late answer to
+//!   a request sent again) silently, a later one by asking for the expected
+//!   item again (counted as a try, so a peer that keeps skipping ends the
+//!   download);
 //! - a MISSION_ACK with an error, in answer to any request, ends the
-//!   download with that error.
+//!   download with that error;
+//! - a download given up while the autopilot may still be in it is
+//!   cancelled with MISSION_ACK MAV_MISSION_OPERATION_CANCELLED (PX4 keeps
+//!   a per-link transfer state until its own timeout).
 //!
 //! Pure: messages and the time come in, messages and outcomes go out.
 
@@ -33,18 +39,36 @@ use super::ids::ComponentAddr;
 /// download of 65535 requests.
 pub const MAX_ITEMS: u16 = 1000;
 
+/// What a download waits for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Awaiting {
+    Count,
+    /// Item `seq` of `count`.
+    Item {
+        seq: u16,
+        count: u16,
+    },
+}
+
+impl std::fmt::Display for Awaiting {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Awaiting::Count => write!(f, "MISSION_COUNT"),
+            Awaiting::Item { seq, count } => write!(f, "MISSION_ITEM_INT {seq} of {count}"),
+        }
+    }
+}
+
 /// Why a download ended without a list.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum DownloadError {
-    #[error(
-        "the autopilot answered with MISSION_ACK {result:?} while we waited for {waiting_for}"
-    )]
+    #[error("the autopilot answered with MISSION_ACK {result:?} while we waited for {awaiting}")]
     Refused {
         result: MavMissionResult,
-        waiting_for: String,
+        awaiting: Awaiting,
     },
-    #[error("no answer to {waiting_for} after {tries} tries")]
-    NoAnswer { waiting_for: String, tries: u32 },
+    #[error("no answer to {awaiting} after {tries} tries")]
+    NoAnswer { awaiting: Awaiting, tries: u32 },
     #[error("the autopilot reports {count} items, more than the {max} accepted")]
     TooMany { count: u16, max: u16 },
 }
@@ -54,12 +78,7 @@ pub enum DownloadError {
 pub enum Outcome {
     /// Every item, in sequence order; the ACK that completes the protocol
     /// is in the messages to send.
-    Done {
-        items: Vec<MISSION_ITEM_INT_DATA>,
-        /// The plan's id on the autopilot (MISSION_COUNT.opaque_id; 0 when
-        /// the autopilot does not keep one).
-        opaque_id: u32,
-    },
+    Done(Vec<MISSION_ITEM_INT_DATA>),
     Failed(DownloadError),
 }
 
@@ -71,7 +90,6 @@ enum State {
     /// MISSION_REQUEST_INT(`items.len()`) sent; waiting for that item.
     AwaitItem {
         count: u16,
-        opaque_id: u32,
         items: Vec<MISSION_ITEM_INT_DATA>,
     },
 }
@@ -88,7 +106,8 @@ pub struct Download {
     /// When the outstanding request was last sent, and how often it has been.
     sent_at: Option<Instant>,
     tries: u32,
-    /// Requests sent again after a timeout, over the download's life.
+    /// Requests sent again (after a timeout or a skipped item), over every
+    /// download of this value's life.
     pub resent: u64,
 }
 
@@ -117,7 +136,7 @@ impl Download {
         self.state != State::Idle
     }
 
-    /// Starts (or restarts) a download; returns MISSION_REQUEST_LIST.
+    /// Starts a download; returns MISSION_REQUEST_LIST.
     pub fn start(&mut self, now: Instant) -> MavMessage {
         self.state = State::AwaitCount;
         self.tries = 1;
@@ -125,9 +144,17 @@ impl Download {
         self.request()
     }
 
-    /// Stops a download in progress without a word to the autopilot (it
-    /// keeps no state for a download).
-    pub fn abandon(&mut self) {
+    /// Stops a download; returns the MISSION_ACK that cancels it when one
+    /// was in progress (the autopilot may be holding its side open).
+    pub fn abandon(&mut self) -> Option<MavMessage> {
+        let cancel = self
+            .in_progress()
+            .then(|| self.ack(MavMissionResult::MAV_MISSION_OPERATION_CANCELLED));
+        self.reset();
+        cancel
+    }
+
+    fn reset(&mut self) {
         self.state = State::Idle;
         self.sent_at = None;
     }
@@ -135,17 +162,16 @@ impl Download {
     /// The request the current state waits on an answer to.
     fn request(&self) -> MavMessage {
         let (ts, tc) = (self.autopilot.system.0, self.autopilot.component.0);
-        match &self.state {
-            State::AwaitItem { items, .. } => {
+        match self.awaiting() {
+            Awaiting::Item { seq, .. } => {
                 MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
-                    // The count is capped at MAX_ITEMS, far below u16::MAX.
-                    seq: items.len() as u16,
+                    seq,
                     target_system: ts,
                     target_component: tc,
                     mission_type: self.mission_type,
                 })
             }
-            _ => MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
+            Awaiting::Count => MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
                 target_system: ts,
                 target_component: tc,
                 mission_type: self.mission_type,
@@ -153,12 +179,14 @@ impl Download {
         }
     }
 
-    fn waiting_for(&self) -> String {
+    fn awaiting(&self) -> Awaiting {
         match &self.state {
-            State::AwaitItem { items, count, .. } => {
-                format!("MISSION_ITEM_INT {} of {count}", items.len())
-            }
-            _ => "MISSION_COUNT".into(),
+            State::AwaitItem { items, count } => Awaiting::Item {
+                // At most MAX_ITEMS items, far below u16::MAX.
+                seq: items.len() as u16,
+                count: *count,
+            },
+            _ => Awaiting::Count,
         }
     }
 
@@ -180,21 +208,31 @@ impl Download {
             && (target_component == self.me.component.0 || target_component == 0)
     }
 
-    /// Sends the next request (or ends the download) after progress.
+    /// The outstanding request once more, as a try; `Some` (and the
+    /// download over) when the tries are spent.
+    fn try_again(&mut self, now: Instant, out: &mut Vec<MavMessage>) -> Option<Outcome> {
+        if self.tries > self.retries {
+            let e = DownloadError::NoAnswer {
+                awaiting: self.awaiting(),
+                tries: self.tries,
+            };
+            out.extend(self.abandon());
+            return Some(Outcome::Failed(e));
+        }
+        self.tries += 1;
+        self.resent += 1;
+        self.sent_at = Some(now);
+        out.push(self.request());
+        None
+    }
+
+    /// After progress: the next request, or the list and our ACK.
     fn advance(&mut self, now: Instant, out: &mut Vec<MavMessage>) -> Option<Outcome> {
-        if let State::AwaitItem {
-            count,
-            opaque_id,
-            items,
-        } = &mut self.state
-        {
+        if let State::AwaitItem { count, items } = &mut self.state {
             if items.len() == usize::from(*count) {
-                let done = Outcome::Done {
-                    items: std::mem::take(items),
-                    opaque_id: *opaque_id,
-                };
+                let done = Outcome::Done(std::mem::take(items));
                 out.push(self.ack(MavMissionResult::MAV_MISSION_ACCEPTED));
-                self.abandon();
+                self.reset();
                 return Some(done);
             }
         }
@@ -216,7 +254,7 @@ impl Download {
         if self.state == State::Idle || from != self.autopilot {
             return (out, None);
         }
-        match msg {
+        let done = match msg {
             MavMessage::MISSION_COUNT(c)
                 if c.mission_type == self.mission_type
                     && self.for_us(c.target_system, c.target_component) =>
@@ -226,7 +264,7 @@ impl Download {
                     return (out, None);
                 }
                 if c.count > MAX_ITEMS {
-                    self.abandon();
+                    self.reset();
                     out.push(self.ack(MavMissionResult::MAV_MISSION_NO_SPACE));
                     let e = DownloadError::TooMany {
                         count: c.count,
@@ -236,11 +274,9 @@ impl Download {
                 }
                 self.state = State::AwaitItem {
                     count: c.count,
-                    opaque_id: c.opaque_id,
                     items: Vec::with_capacity(usize::from(c.count)),
                 };
-                let done = self.advance(now, &mut out);
-                (out, done)
+                self.advance(now, &mut out)
             }
             MavMessage::MISSION_ITEM_INT(item)
                 if item.mission_type == self.mission_type
@@ -249,55 +285,50 @@ impl Download {
                 let State::AwaitItem { items, .. } = &mut self.state else {
                     return (out, None);
                 };
-                if usize::from(item.seq) != items.len() {
-                    // Out of sequence (a late answer to a re-sent request):
-                    // dropped; the expected item is asked for again at once.
-                    out.push(self.request());
-                    self.sent_at = Some(now);
-                    return (out, None);
+                let expected = items.len();
+                match usize::from(item.seq).cmp(&expected) {
+                    std::cmp::Ordering::Equal => {
+                        items.push(item.clone());
+                        self.advance(now, &mut out)
+                    }
+                    // The late answer to a request sent again: its twin
+                    // already came. Asking again would double every request
+                    // from here on.
+                    std::cmp::Ordering::Less => None,
+                    // Skipped ahead: the expected item is asked for again at
+                    // once, as a try (so a peer that keeps skipping ends it).
+                    std::cmp::Ordering::Greater => self.try_again(now, &mut out),
                 }
-                items.push(item.clone());
-                let done = self.advance(now, &mut out);
-                (out, done)
             }
             MavMessage::MISSION_ACK(a)
                 if a.mission_type == self.mission_type
                     && self.for_us(a.target_system, a.target_component)
                     && a.mavtype != MavMissionResult::MAV_MISSION_ACCEPTED =>
             {
+                // An error ends the operation on both sides: nothing to cancel.
                 let e = DownloadError::Refused {
                     result: a.mavtype,
-                    waiting_for: self.waiting_for(),
+                    awaiting: self.awaiting(),
                 };
-                self.abandon();
-                (out, Some(Outcome::Failed(e)))
+                self.reset();
+                Some(Outcome::Failed(e))
             }
-            _ => (out, None),
-        }
+            _ => None,
+        };
+        (out, done)
     }
 
     /// Advances the clock: re-sends an unanswered request, or gives up.
     pub fn poll(&mut self, now: Instant) -> (Vec<MavMessage>, Option<Outcome>) {
         let mut out = Vec::new();
-        let Some(sent_at) = self.sent_at else {
-            return (out, None);
-        };
-        if self.state == State::Idle || now.saturating_duration_since(sent_at) < self.timeout {
+        let due = self
+            .sent_at
+            .is_some_and(|t| now.saturating_duration_since(t) >= self.timeout);
+        if !self.in_progress() || !due {
             return (out, None);
         }
-        if self.tries > self.retries {
-            let e = DownloadError::NoAnswer {
-                waiting_for: self.waiting_for(),
-                tries: self.tries,
-            };
-            self.abandon();
-            return (out, Some(Outcome::Failed(e)));
-        }
-        self.tries += 1;
-        self.resent += 1;
-        self.sent_at = Some(now);
-        out.push(self.request());
-        (out, None)
+        let done = self.try_again(now, &mut out);
+        (out, done)
     }
 }
 
@@ -366,10 +397,10 @@ mod tests {
         let (out, _) = d.on_message(&item(0), AP, t0);
         assert_eq!(requested_seq(&out), Some(1));
         let (out, done) = d.on_message(&item(1), AP, t0);
-        let Some(Outcome::Done { items, opaque_id }) = done else {
+        let Some(Outcome::Done(items)) = done else {
             panic!("done after the last item: {done:?}")
         };
-        assert_eq!((items.len(), items[1].seq, opaque_id), (2, 1, 7));
+        assert_eq!((items.len(), items[1].seq), (2, 1));
         assert!(matches!(&out[..], [MavMessage::MISSION_ACK(a)]
             if a.mavtype == MavMissionResult::MAV_MISSION_ACCEPTED && a.mission_type == RALLY));
         assert!(!d.in_progress());
@@ -381,7 +412,7 @@ mod tests {
         let mut d = download();
         d.start(t0);
         let (out, done) = d.on_message(&count(0), AP, t0);
-        assert!(matches!(done, Some(Outcome::Done { items, .. }) if items.is_empty()));
+        assert!(matches!(done, Some(Outcome::Done(items)) if items.is_empty()));
         assert!(matches!(&out[..], [MavMessage::MISSION_ACK(_)]));
     }
 
@@ -398,29 +429,91 @@ mod tests {
         let (out, done) = d.poll(t0 + Duration::from_millis(1600));
         assert_eq!((requested_seq(&out), done), (Some(1), None));
         assert_eq!(d.resent, 1);
-        let (_, done) = d.on_message(&item(1), AP, t0 + Duration::from_millis(1700));
-        assert!(matches!(done, Some(Outcome::Done { items, .. }) if items.len() == 2));
+        let (out, done) = d.on_message(&item(1), AP, t0 + Duration::from_millis(1700));
+        assert!(matches!(done, Some(Outcome::Done(items)) if items.len() == 2));
+        assert!(matches!(&out[..], [MavMessage::MISSION_ACK(_)]));
     }
 
     #[test]
-    fn given_no_answer_when_every_retry_is_spent_then_it_fails() {
+    fn given_a_duplicate_of_an_item_already_received_then_it_is_dropped_silently() {
+        let t0 = Instant::now();
+        let mut d = download();
+        d.start(t0);
+        d.on_message(&count(3), AP, t0);
+        d.on_message(&item(0), AP, t0);
+        // The late answer to a request for item 0 sent again.
+        let (out, done) = d.on_message(&item(0), AP, t0);
+        assert!(out.is_empty() && done.is_none(), "{out:?}");
+        assert!(d.in_progress());
+    }
+
+    #[test]
+    fn given_a_peer_that_keeps_skipping_items_then_the_download_ends() {
+        let t0 = Instant::now();
+        let mut d = download();
+        d.start(t0);
+        d.on_message(&count(3), AP, t0);
+        let mut outcome = None;
+        for _ in 0..10 {
+            if let (_, Some(o)) = d.on_message(&item(2), AP, t0) {
+                outcome = Some(o);
+                break;
+            }
+        }
+        assert!(
+            matches!(
+                outcome,
+                Some(Outcome::Failed(DownloadError::NoAnswer { .. }))
+            ),
+            "{outcome:?}"
+        );
+    }
+
+    #[test]
+    fn a_download_given_up_midway_is_cancelled_and_an_idle_one_is_not() {
+        let t0 = Instant::now();
+        let mut d = download();
+        assert!(d.abandon().is_none());
+        d.start(t0);
+        let cancel = d.abandon();
+        assert!(
+            matches!(&cancel, Some(MavMessage::MISSION_ACK(a))
+                if a.mavtype == MavMissionResult::MAV_MISSION_OPERATION_CANCELLED),
+            "{cancel:?}"
+        );
+        assert!(!d.in_progress());
+    }
+
+    #[test]
+    fn given_no_answer_when_every_retry_is_spent_then_it_fails_and_cancels() {
         let t0 = Instant::now();
         let mut d = download();
         d.start(t0);
         let mut t = t0;
-        let mut sent = 0;
-        let outcome = loop {
+        let mut sent = Vec::new();
+        let mut outcome = None;
+        for _ in 0..10 {
             t += Duration::from_millis(1600);
             let (out, done) = d.poll(t);
-            sent += out.len();
-            if let Some(o) = done {
-                break o;
+            sent.extend(out);
+            if done.is_some() {
+                outcome = done;
+                break;
             }
-        };
-        assert_eq!(sent, 2, "two retries");
+        }
+        let resent = sent
+            .iter()
+            .filter(|m| matches!(m, MavMessage::MISSION_REQUEST_LIST(_)))
+            .count();
+        assert_eq!(resent, 2, "two retries");
+        assert!(
+            matches!(sent.last(), Some(MavMessage::MISSION_ACK(a))
+                if a.mavtype == MavMissionResult::MAV_MISSION_OPERATION_CANCELLED),
+            "given up: cancelled"
+        );
         assert!(matches!(
             outcome,
-            Outcome::Failed(DownloadError::NoAnswer { tries: 3, .. })
+            Some(Outcome::Failed(DownloadError::NoAnswer { tries: 3, .. }))
         ));
         assert!(!d.in_progress());
     }
@@ -453,7 +546,7 @@ mod tests {
             done,
             Some(Outcome::Failed(DownloadError::Refused {
                 result: MavMissionResult::MAV_MISSION_INVALID_SEQUENCE,
-                waiting_for: "MISSION_ITEM_INT 0 of 2".into()
+                awaiting: Awaiting::Item { seq: 0, count: 2 }
             }))
         );
         // Nothing is re-sent after an error.

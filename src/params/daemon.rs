@@ -223,19 +223,21 @@ pub struct SitesParams {
     pub rally_request_timeout_s: f64,
     /// Re-sends of one request before the download is given up.
     pub rally_retries: u32,
-    /// A rally field's length and width, m: the open ground the point marks,
-    /// centred on it; the landing direction is the planner's (into the wind).
+    /// A rally field's length, m: the open ground the point marks, centred
+    /// on it; the landing direction is the planner's (into the wind).
     pub rally_field_length_m: f64,
+    /// A rally field's width, m.
     pub rally_field_width_m: f64,
     /// Ground kept clear of the field's edges on every side (fences,
     /// ditches, rough margins), m: the usable surface is the field less this.
     pub rally_surface_margin_m: f64,
     /// What a rally point's altitude means.
     pub rally_altitude: RallyAltitude,
-    /// With `rally_altitude = "elevation"`: a point more than this above
-    /// home is refused (its altitude is almost surely the loiter altitude
-    /// the autopilot's RTL flies there, not the ground), m.
-    pub rally_max_above_home_m: f64,
+    /// A field whose elevation differs from home's by more than this is
+    /// refused, m: with `rally_altitude = "elevation"` its altitude is
+    /// almost surely a loiter altitude (or an AMSL 0 meant as "on the
+    /// ground"), not the ground's elevation.
+    pub rally_max_from_home_m: f64,
 }
 
 /// What a rally point's altitude is.
@@ -848,8 +850,8 @@ impl DaemonParams {
             );
         }
         c.range(
-            "sites.rally_max_above_home_m",
-            r.rally_max_above_home_m,
+            "sites.rally_max_from_home_m",
+            r.rally_max_from_home_m,
             "m",
             0.0,
             5000.0,

@@ -462,11 +462,16 @@ impl TelemetryDecoder {
             // north, east, down, where it blows to; NaN while it has none.
             M::WIND_COV(w) => {
                 let v = [w.wind_x, w.wind_y, w.wind_z].map(f64::from);
+                // NaN is PX4's "no estimate yet", not a bad frame: not
+                // counted as one (an infinity still is).
+                if v.iter().any(|x| x.is_nan()) {
+                    return Ok(false);
+                }
                 finite(&v)?;
                 within(v[0].hypot(v[1]) < 150.0 && v[2].abs() < 50.0)?;
                 let wind = Wind {
                     vel_ned_mps: Vector3::new(v[0], v[1], v[2]),
-                    from_rad: wrap_2pi((-v[1]).atan2(-v[0])),
+                    from_rad: crate::units::wind_from_rad([v[0], v[1]]),
                     speed_horizontal_mps: v[0].hypot(v[1]),
                 };
                 let t = self.now_s();
