@@ -219,7 +219,7 @@ impl RallyField {
         frame: &LocalFrame,
         wind_ne_mps: [f64; 2],
         aircraft_ne_m: Vector2<f64>,
-    ) -> Vec<Candidate> {
+    ) -> [Candidate; 2] {
         let c = frame.local_from_geodetic(&self.centre);
         let centre_ne = Vector2::new(c.north_m, c.east_m);
         let heading_rad = landing_heading_rad(wind_ne_mps, centre_ne - aircraft_ne_m);

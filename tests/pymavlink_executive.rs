@@ -5,9 +5,9 @@
 
 mod common;
 
-use std::process::{Command, Stdio};
+use std::process::Command;
 
-use common::{free_udp_port, python, root, terminate};
+use common::{free_udp_port, python, read_jsonl, root, spawn_masc_udpin, terminate};
 use serde_json::Value;
 
 struct Run {
@@ -31,16 +31,11 @@ fn fly(flavour: &str, extra: &[&str]) -> Run {
         "px4" => ("params/px4-sitl.toml", "47.397742,8.545594,488.0"),
         _ => ("params/arduplane-sitl.toml", "-35.363261,149.165230,584.0"),
     };
-    let mut masc = Command::new(env!("CARGO_BIN_EXE_masc"))
-        .args(["run", "--params"])
-        .arg(root().join(params))
-        .args(["--connect", &format!("udpin:127.0.0.1:{port}")])
-        .arg("--events")
-        .arg(&events)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut masc = spawn_masc_udpin(
+        &root().join(params),
+        port,
+        &["--events".as_ref(), events.as_os_str()],
+    );
     let status = Command::new(python())
         .arg(root().join("tests/peers/guided_autopilot.py"))
         // `--home=` keeps argparse from reading a negative latitude as an option.
@@ -59,11 +54,7 @@ fn fly(flavour: &str, extra: &[&str]) -> Run {
     terminate(&mut masc);
     assert!(status.success(), "stand-in failed");
     let peer: Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
-    let events = std::fs::read_to_string(&events)
-        .unwrap_or_default()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
+    let events = read_jsonl(&events);
     Run { peer, events }
 }
 

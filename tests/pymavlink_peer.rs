@@ -8,10 +8,9 @@
 mod common;
 
 use std::path::Path;
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Command;
 
-use common::{free_udp_port, python, terminate};
+use common::{free_udp_port, python, read_jsonl, spawn_masc_udpin, terminate};
 
 use serde_json::Value;
 
@@ -32,27 +31,17 @@ fn fly(flavour: &str, duration_s: f64, extra: &[&str], foreign: bool) -> Run {
     let peer_out = dir.join("peer.json");
     let _ = std::fs::remove_file(&events);
     let port = free_udp_port();
-    let mut masc = Command::new(env!("CARGO_BIN_EXE_masc"))
-        .args(["run", "--params"])
-        .arg(common::root().join("params/masc.toml"))
-        .args(["--connect", &format!("udpin:127.0.0.1:{port}")])
-        .arg("--snapshot")
-        .arg(&snapshot)
-        .arg("--events")
-        .arg(&events)
-        .arg("--tlog-dir")
-        .arg(dir.join("tlog"))
-        .args(extra)
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("start masc");
-    // Give masc a moment to bind before the peer starts sending.
-    let bound_by = Instant::now() + Duration::from_secs(5);
-    while std::net::UdpSocket::bind(("127.0.0.1", port)).is_ok() && Instant::now() < bound_by {
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let tlog_dir = dir.join("tlog");
+    let mut args: Vec<&std::ffi::OsStr> = vec![
+        "--snapshot".as_ref(),
+        snapshot.as_os_str(),
+        "--events".as_ref(),
+        events.as_os_str(),
+        "--tlog-dir".as_ref(),
+        tlog_dir.as_os_str(),
+    ];
+    args.extend(extra.iter().map(std::ffi::OsStr::new));
+    let mut masc = spawn_masc_udpin(&common::root().join("params/masc.toml"), port, &args);
     let mut peer_cmd = Command::new(python());
     peer_cmd
         .arg(common::root().join("tests/peers/fake_autopilot.py"))
@@ -68,11 +57,7 @@ fn fly(flavour: &str, duration_s: f64, extra: &[&str], foreign: bool) -> Run {
     terminate(&mut masc);
     let read =
         |p: &Path| -> Value { serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap() };
-    let events = std::fs::read_to_string(&events)
-        .unwrap_or_default()
-        .lines()
-        .map(|l| serde_json::from_str(l).expect("event line is JSON"))
-        .collect();
+    let events = read_jsonl(&events);
     // The flight log, read back by pymavlink's own tlog reader.
     let script = r#"
 import glob, json, sys

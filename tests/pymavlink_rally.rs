@@ -9,10 +9,9 @@
 
 mod common;
 
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Command;
 
-use common::{free_udp_port, python, terminate};
+use common::{free_udp_port, python, read_jsonl, spawn_masc_udpin, terminate};
 use serde_json::Value;
 
 const MAV_MISSION_TYPE_RALLY: u64 = 2;
@@ -45,25 +44,11 @@ fn fly(behaviour: &str, duration_s: f64, sets: &[&str]) -> Run {
     let peer_out = dir.join("peer.json");
     let _ = std::fs::remove_file(&events);
     let port = free_udp_port();
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_masc"));
-    cmd.args(["run", "--params"])
-        .arg(common::root().join("params/masc.toml"))
-        .args(["--connect", &format!("udpin:127.0.0.1:{port}")])
-        .arg("--events")
-        .arg(&events);
-    for s in sets {
-        cmd.args(["--set", s]);
+    let mut args: Vec<&std::ffi::OsStr> = vec!["--events".as_ref(), events.as_os_str()];
+    for set in sets {
+        args.extend([std::ffi::OsStr::new("--set"), set.as_ref()]);
     }
-    let mut masc = cmd
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("start masc");
-    let bound_by = Instant::now() + Duration::from_secs(5);
-    while std::net::UdpSocket::bind(("127.0.0.1", port)).is_ok() && Instant::now() < bound_by {
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let mut masc = spawn_masc_udpin(&common::root().join("params/masc.toml"), port, &args);
     let status = Command::new(python())
         .arg(common::root().join("tests/peers/rally_autopilot.py"))
         .args(["--port", &port.to_string(), "--behaviour", behaviour])
@@ -75,11 +60,7 @@ fn fly(behaviour: &str, duration_s: f64, sets: &[&str]) -> Run {
     assert!(status.success(), "pymavlink peer failed: {status}");
     terminate(&mut masc);
     let peer = serde_json::from_str(&std::fs::read_to_string(&peer_out).unwrap()).unwrap();
-    let events = std::fs::read_to_string(&events)
-        .unwrap_or_default()
-        .lines()
-        .map(|l| serde_json::from_str(l).expect("event line is JSON"))
-        .collect();
+    let events = read_jsonl(&events);
     Run { peer, events }
 }
 

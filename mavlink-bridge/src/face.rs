@@ -423,7 +423,12 @@ impl Face {
             self.stats.rally_list_requests += 1;
         }
         self.out.push(MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
-            count: if rally { self.rally.len() as u16 } else { 0 },
+            // A scenario's list is far shorter than u16::MAX (ArduPilot keeps 255 at most).
+            count: if rally {
+                u16::try_from(self.rally.len()).unwrap_or(u16::MAX)
+            } else {
+                0
+            },
             target_system: from.system.0,
             target_component: from.component.0,
             mission_type,
@@ -453,6 +458,7 @@ impl Face {
             return;
         };
         self.stats.rally_item_requests += 1;
+        // The bridge sets home before it flies (`Bridge::new`).
         let home_amsl_m = self
             .home
             .as_ref()

@@ -522,7 +522,8 @@ fn rally_field_runways(scenario: &Scenario) -> Vec<(String, Runway)> {
         let (length_m, width_m) = r.size_m();
         for step in 0..(360 / RALLY_JUDGE_STEP_DEG) {
             let heading_deg = step * RALLY_JUDGE_STEP_DEG;
-            let c = Candidate::both_ways_on_field(
+            // The field landed this way (its reverse is another step).
+            let [this_way, _] = Candidate::both_ways_on_field(
                 &format!("rally {} @ {heading_deg}°", i + 1),
                 nalgebra::Vector2::new(ground.north_m, ground.east_m),
                 ground.height_m,
@@ -530,7 +531,7 @@ fn rally_field_runways(scenario: &Scenario) -> Vec<(String, Runway)> {
                 length_m,
                 width_m,
             );
-            out.push((c[0].name.clone(), c[0].runway));
+            out.push((this_way.name, this_way.runway));
         }
     }
     out

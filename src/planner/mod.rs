@@ -589,7 +589,7 @@ impl Candidate {
         heading_rad: f64,
         length_m: f64,
         width_m: f64,
-    ) -> Vec<Self> {
+    ) -> [Self; 2] {
         let dir = crate::guidance::carrot::unit(heading_rad);
         let forward = Self {
             name: name.to_string(),
@@ -602,9 +602,8 @@ impl Candidate {
             },
             cost_s: 0.0,
         };
-        let mut both = vec![forward.clone()];
-        both.push(forward.reversed());
-        both
+        let reverse = forward.reversed();
+        [forward, reverse]
     }
 
     /// The same strip landed from its far end ("<name> (reverse)").

@@ -91,3 +91,35 @@ pub fn terminate(child: &mut Child) {
     let _ = child.kill();
     panic!("masc did not stop on SIGTERM");
 }
+
+/// Starts `masc run --params PARAMS --connect udpin:127.0.0.1:PORT ARGS…`
+/// (output discarded) and waits, up to 5 s, until it holds the port: a
+/// peer that sends earlier is not heard. The probe bind can beat masc to
+/// the port for an instant; masc retries a failed bind (`link::transport`).
+pub fn spawn_masc_udpin(params: &std::path::Path, port: u16, args: &[&std::ffi::OsStr]) -> Child {
+    let child = Command::new(env!("CARGO_BIN_EXE_masc"))
+        .args(["run", "--params"])
+        .arg(params)
+        .args(["--connect", &format!("udpin:127.0.0.1:{port}")])
+        .args(args)
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("start masc");
+    let bound_by = Instant::now() + Duration::from_secs(5);
+    while std::net::UdpSocket::bind(("127.0.0.1", port)).is_ok() && Instant::now() < bound_by {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child
+}
+
+/// The lines of a JSON-lines file (masc's events), each parsed; none when
+/// the file was never written.
+pub fn read_jsonl(path: &std::path::Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(path)
+        .unwrap_or_default()
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("a line of JSON"))
+        .collect()
+}
