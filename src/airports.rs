@@ -42,6 +42,13 @@ pub const MAX_RADIUS_KM: f64 = 20_100.0;
 /// strips without coordinates that cannot be placed in or out of the area).
 pub const LISTED_PER_REASON: usize = 20;
 
+/// How far a runway end's data heading may differ from the bearing between
+/// its two ends' coordinates before it is reported, degrees. OurAirports
+/// rounds many headings to whole degrees and some ends' coordinates are off
+/// by metres: the real excerpt differs by up to 1.8° (00CA 04). A magnetic
+/// heading given as true is off by the declination (13° around New York).
+pub const HEADING_MISMATCH_DEG: f64 = 3.0;
+
 /// Surfaces accepted by default, as upper-case prefixes of a word of the
 /// surface text (see [`SurfaceSet`]). Hard surfaces (asphalt, bitumen,
 /// concrete, partly paved "PEM") and the usual unpaved ones a light aircraft
@@ -128,8 +135,9 @@ pub enum SitesError {
 }
 
 // ---------------------------------------------------------------------------
-// CSV (RFC 4180): fields separated by commas, records by line ends; a field
-// in double quotes may hold commas, line ends and doubled quotes ("").
+// CSV (RFC 4180): fields separated by commas, records by line ends (LF or
+// CRLF); a field in double quotes may hold commas, line ends and doubled
+// quotes ("").
 
 /// One record of a CSV file.
 #[derive(Debug, Clone, PartialEq)]
@@ -148,104 +156,123 @@ pub struct BadRecord {
 }
 
 /// Splits CSV text into records. Blank lines are ignored. A quote inside an
-/// unquoted field is kept as text (common in hand-edited files); text
-/// between a closing quote and the next comma, or a quote that never closes,
-/// makes the record bad, and reading resumes on the next line.
+/// unquoted field is kept as text (common in hand-edited files).
+///
+/// A record is bad when text follows a closing quote before the next comma
+/// or when a quote never closes; a record whose quotes run over a line end
+/// is also bad when it comes out with another number of fields than the
+/// first record (the header). A bad record is reported on the line it
+/// starts and reading resumes on the next line: one stray quote must not
+/// swallow the rows after it (in OurAirports' files, where every string is
+/// quoted, it would close on the next line's first quote).
 pub fn parse_csv(text: &str) -> Vec<Result<Record, BadRecord>> {
-    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    let mut rest = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut out = Vec::new();
-    let mut chars = text.chars().peekable();
+    let mut header_len = None;
     let mut line = 1;
-    while chars.peek().is_some() {
-        let start_line = line;
-        let mut fields = Vec::new();
-        let mut field = String::new();
-        let mut error = None;
-        loop {
-            if chars.peek() == Some(&'"') {
-                chars.next();
-                let mut closed = false;
-                while let Some(c) = chars.next() {
-                    match c {
-                        '"' if chars.peek() == Some(&'"') => {
-                            chars.next();
-                            field.push('"');
-                        }
-                        '"' => {
-                            closed = true;
-                            break;
-                        }
-                        '\n' => {
-                            line += 1;
-                            field.push('\n');
-                        }
-                        c => field.push(c),
-                    }
-                }
-                if !closed {
-                    error = Some(format!(
-                        "field {} opens a quote that never closes",
-                        fields.len() + 1
-                    ));
-                    break;
-                }
-                if !matches!(chars.peek(), None | Some(',' | '\n' | '\r')) {
-                    error = Some(format!(
-                        "field {}: text after its closing quote",
-                        fields.len() + 1
-                    ));
-                    // Resynchronise on the next line end.
-                    for c in chars.by_ref() {
-                        if c == '\n' {
-                            line += 1;
-                            break;
-                        }
-                    }
-                    break;
-                }
-            } else {
-                while let Some(&c) = chars.peek() {
-                    if matches!(c, ',' | '\n' | '\r') {
-                        break;
-                    }
-                    field.push(c);
-                    chars.next();
-                }
+    while !rest.is_empty() {
+        let raw = read_record(rest);
+        let fields = match (raw.fields, raw.multiline_field) {
+            (Ok(fields), Some(n)) if header_len.is_some_and(|len| len != fields.len()) => {
+                Err(runaway_quote(n))
             }
-            match chars.next() {
-                Some(',') => fields.push(std::mem::take(&mut field)),
-                Some('\r') => {
-                    if chars.peek() == Some(&'\n') {
-                        chars.next();
-                    }
-                    line += 1;
-                    fields.push(std::mem::take(&mut field));
-                    break;
+            (fields, _) => fields,
+        };
+        match fields {
+            Ok(fields) => {
+                if !(fields.len() == 1 && fields[0].trim().is_empty()) {
+                    header_len.get_or_insert(fields.len());
+                    out.push(Ok(Record { line, fields }));
                 }
-                Some('\n') => {
-                    line += 1;
-                    fields.push(std::mem::take(&mut field));
-                    break;
-                }
-                _ => {
-                    fields.push(std::mem::take(&mut field));
-                    break;
-                }
+                line += rest[..raw.len].matches('\n').count();
+                rest = &rest[raw.len..];
             }
-        }
-        match error {
-            Some(message) => out.push(Err(BadRecord {
-                line: start_line,
-                message,
-            })),
-            None if fields.len() == 1 && fields[0].trim().is_empty() => {}
-            None => out.push(Ok(Record {
-                line: start_line,
-                fields,
-            })),
+            Err(message) => {
+                out.push(Err(BadRecord { line, message }));
+                line += 1;
+                rest = rest.split_once('\n').map_or("", |(_, next)| next);
+            }
         }
     }
     out
+}
+
+fn runaway_quote(field: usize) -> String {
+    format!(
+        "field {field} opens a quote that does not close on its line (read across line ends, \
+         the record is malformed); reading resumes on the next line"
+    )
+}
+
+/// The record at the start of some CSV text.
+struct RawRecord {
+    /// The fields, or why the record is bad.
+    fields: Result<Vec<String>, String>,
+    /// Bytes read, the record's line end included.
+    len: usize,
+    /// The first field (1-based) whose quotes hold a line end: a record that
+    /// reads may still be a runaway quote, which its field count tells.
+    multiline_field: Option<usize>,
+}
+
+fn read_record(text: &str) -> RawRecord {
+    let mut chars = text.char_indices().peekable();
+    let mut fields = Vec::new();
+    let mut field = String::new();
+    let mut multiline_field = None;
+    let bad = |why: String| RawRecord {
+        fields: Err(why),
+        len: text.len(),
+        multiline_field: None,
+    };
+    loop {
+        let n = fields.len() + 1;
+        if chars.next_if(|&(_, c)| c == '"').is_some() {
+            loop {
+                match chars.next() {
+                    Some((_, '"')) if chars.next_if(|&(_, c)| c == '"').is_some() => {
+                        field.push('"');
+                    }
+                    Some((_, '"')) => break,
+                    Some((_, c)) => {
+                        if c == '\n' {
+                            multiline_field.get_or_insert(n);
+                        }
+                        field.push(c);
+                    }
+                    None => {
+                        return bad(format!("field {n} opens a quote that never closes"));
+                    }
+                }
+            }
+            chars.next_if(|&(_, c)| c == '\r');
+            if !matches!(chars.peek(), None | Some((_, ',' | '\n'))) {
+                return bad(multiline_field.map_or_else(
+                    || format!("field {n}: text after its closing quote"),
+                    runaway_quote,
+                ));
+            }
+        } else {
+            while let Some((_, c)) = chars.next_if(|&(_, c)| c != ',' && c != '\n') {
+                field.push(c);
+            }
+            // CRLF: the CR is part of the line end, not of the last field.
+            if chars.peek().is_none_or(|&(_, c)| c == '\n') && field.ends_with('\r') {
+                field.pop();
+            }
+        }
+        fields.push(std::mem::take(&mut field));
+        match chars.next() {
+            Some((_, ',')) => {}
+            end => {
+                return RawRecord {
+                    fields: Ok(fields),
+                    len: end.map_or(text.len(), |(i, _)| i + 1),
+                    multiline_field,
+                }
+            }
+        }
+    }
 }
 
 /// Column positions by header name (trimmed, compared case-insensitively:
@@ -399,11 +426,14 @@ pub enum SkipReason {
     ClosedAirport,
     /// The surface is water, unknown or not in the accepted set.
     Surface(String),
+    /// Neither end has coordinates and no airports.csv places the airport:
+    /// the row can be put neither in nor out of the area.
+    NotPlaced,
     /// The end has no threshold coordinates: it cannot be placed.
     NoCoordinates,
-    /// Neither a heading nor the other end's coordinates to compute it.
+    /// No heading, neither from the data nor from the other end.
     NoHeading,
-    /// Neither the end's elevation nor the airport's.
+    /// No elevation of either end nor of the airport.
     NoElevation,
     /// The displaced threshold leaves no runway to land on.
     DisplacedPastEnd {
@@ -433,6 +463,7 @@ impl SkipReason {
             Self::ClosedRunway => "closed runway",
             Self::ClosedAirport => "closed airport",
             Self::Surface(_) => "surface not accepted",
+            Self::NotPlaced => "cannot be placed",
             Self::NoCoordinates => "no threshold coordinates",
             Self::NoHeading => "no heading",
             Self::NoElevation => "no elevation",
@@ -462,14 +493,20 @@ impl fmt::Display for SkipReason {
             Self::ClosedRunway => write!(f, "closed runway (closed = 1)"),
             Self::ClosedAirport => write!(f, "closed airport (type \"closed\" in airports.csv)"),
             Self::Surface(why) => write!(f, "surface {why}"),
+            Self::NotPlaced => write!(
+                f,
+                "no coordinates at either end and no airport position from airports.csv: \
+                 cannot be placed in or out of the area"
+            ),
             Self::NoCoordinates => write!(f, "no threshold coordinates, cannot be placed"),
             Self::NoHeading => write!(
                 f,
-                "no heading and no coordinates of the other end to compute it from"
+                "no heading, and the other end has neither coordinates to compute it from \
+                 nor a heading"
             ),
             Self::NoElevation => write!(
                 f,
-                "no elevation: the end's is empty and no airports.csv gives the airport's"
+                "no elevation: both ends' are empty and no airports.csv gives the airport's"
             ),
             Self::DisplacedPastEnd {
                 displaced_m,
@@ -529,10 +566,6 @@ impl Summary {
             }
         }
         Self { by_kind }
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.by_kind.is_empty()
     }
 }
 
@@ -832,6 +865,9 @@ pub enum HeadingFrom {
     Data,
     /// The true bearing from this end's coordinates to the other end's.
     Ends,
+    /// The other end's `*_heading_degT` + 180°: this end has no heading and
+    /// the other end no coordinates.
+    OtherEnd,
 }
 
 /// Where a site's elevation came from.
@@ -839,6 +875,10 @@ pub enum HeadingFrom {
 pub enum ElevationFrom {
     /// The end's `*_elevation_ft`.
     RunwayEnd,
+    /// The other end's `*_elevation_ft`: the same runway's other end is a
+    /// closer guess than the airport's elevation, which may be another
+    /// runway's.
+    OtherEnd,
     /// The airport's `elevation_ft` in airports.csv.
     Airport,
 }
@@ -866,6 +906,9 @@ pub struct RunwayEndSite {
     /// True direction of landing, degrees in [0, 360).
     pub heading_deg: f64,
     pub heading_from: HeadingFrom,
+    /// True bearing from this end's coordinates to the other end's, degrees
+    /// in [0, 360), when both have (distinct) coordinates.
+    pub ends_bearing_deg: Option<f64>,
     /// How far the landing threshold lies inside the runway, m.
     pub displaced_m: f64,
     /// Length available for landing (runway length less the displacement), m.
@@ -892,6 +935,23 @@ pub struct Extraction {
 impl Extraction {
     pub fn summary(&self) -> Summary {
         Summary::of(&self.skips)
+    }
+
+    /// One line per site whose data heading disagrees with the bearing
+    /// between its two ends by more than [`HEADING_MISMATCH_DEG`]: the site
+    /// keeps the data's heading, but one of the two is wrong.
+    pub fn warnings(&self) -> Vec<String> {
+        self.sites
+            .iter()
+            .filter_map(|s| {
+                let ends_deg = s.heading_mismatch()?;
+                Some(format!(
+                    "line {}: {}: heading {:.1}° in the data, {ends_deg:.1}° from the two ends' \
+                     coordinates; the data's is used, check which is right",
+                    s.line, s.name, s.heading_deg
+                ))
+            })
+            .collect()
     }
 
     /// `Ok` when there is something to write.
@@ -924,6 +984,17 @@ impl Extraction {
                 summary: self.summary().to_string(),
             })
         }
+    }
+}
+
+impl RunwayEndSite {
+    /// The bearing between the two ends when the data's heading differs from
+    /// it by more than [`HEADING_MISMATCH_DEG`].
+    pub fn heading_mismatch(&self) -> Option<f64> {
+        let ends_deg = self.ends_bearing_deg?;
+        let diff_deg = (self.heading_deg - ends_deg + 180.0).rem_euclid(360.0) - 180.0;
+        (self.heading_from == HeadingFrom::Data && diff_deg.abs() > HEADING_MISMATCH_DEG)
+            .then_some(ends_deg)
     }
 }
 
@@ -1041,10 +1112,12 @@ pub fn moved_along_deg(
 ///
 /// Checks, in order: the row reads (field count, numbers); the row lies in
 /// the area (one of its ends, or the airport when neither end has
-/// coordinates); airport and runway open; surface accepted; length and width
-/// given. Then, per end: coordinates, heading (else computed from the two
-/// ends), elevation (else the airport's), displacement, usable length,
-/// distance of the landing threshold, the sites format's limits.
+/// coordinates; a row placed by neither "cannot be placed"); airport and
+/// runway open; surface accepted; length and width given. Then, per end:
+/// coordinates, heading (else the bearing to the other end, else the other
+/// end's heading + 180°), elevation (else the other end's, else the
+/// airport's), displacement, usable length, distance of the landing
+/// threshold, the sites format's limits.
 ///
 /// # Errors
 /// An empty file or a header without one of the columns used. Bad rows do
@@ -1128,14 +1201,13 @@ fn runway_row(
     filter: &Filter,
 ) -> Result<Vec<EndResult>, (String, SkipReason)> {
     let ident = h.text(rec, "airport_ident").to_string();
-    let row_name = |le: &str, he: &str| match (le.is_empty(), he.is_empty()) {
-        (false, false) => format!("{ident} {le}/{he}"),
-        (false, true) => format!("{ident} {le}"),
-        (true, false) => format!("{ident} {he}"),
-        (true, true) => ident.clone(),
+    let runway = match (h.text(rec, "le_ident"), h.text(rec, "he_ident")) {
+        ("", he) => he.to_string(),
+        (le, "") => le.to_string(),
+        (le, he) => format!("{le}/{he}"),
     };
-    let early_name = row_name(h.text(rec, "le_ident"), h.text(rec, "he_ident"));
-    let fail = |reason| (early_name.clone(), reason);
+    let row_name = format!("{ident} {runway}").trim().to_string();
+    let fail = |reason| (row_name.clone(), reason);
     h.check_len(rec).map_err(fail)?;
     if ident.is_empty() {
         return Err(fail(SkipReason::MissingField("airport_ident")));
@@ -1152,17 +1224,19 @@ fn runway_row(
     let surface = h.text(rec, "surface").to_string();
     let airport = airports.and_then(|a| a.by_ident.get(&ident));
 
-    // Far away: counted only, whatever else is wrong with the row.
-    let mut points = [le.position(), he.position()]
-        .into_iter()
-        .flatten()
-        .collect::<Vec<_>>();
+    // Far away or nowhere: that first, whatever else is wrong with the row,
+    // so that the summary tells what lies in the area.
+    let points: Vec<(f64, f64)> = match (le.position(), he.position()) {
+        (None, None) => airport
+            .and_then(|a| a.lat_deg.zip(a.lon_deg))
+            .into_iter()
+            .collect(),
+        (le_p, he_p) => le_p.into_iter().chain(he_p).collect(),
+    };
     if points.is_empty() {
-        if let Some(p) = airport.and_then(|a| a.lat_deg.zip(a.lon_deg)) {
-            points.push(p);
-        }
+        return Err(fail(SkipReason::NotPlaced));
     }
-    if !points.is_empty() && !points.iter().any(|&(lat, lon)| filter.contains(lat, lon)) {
+    if !points.iter().any(|&(lat, lon)| filter.contains(lat, lon)) {
         return Err(fail(SkipReason::OutsideRadius));
     }
 
@@ -1179,11 +1253,6 @@ fn runway_row(
     let length_m = length_ft.ok_or_else(|| fail(SkipReason::MissingField("length_ft")))? * FT_TO_M;
     let width_m = width_ft.ok_or_else(|| fail(SkipReason::MissingField("width_ft")))? * FT_TO_M;
 
-    let runway = match (le.ident.is_empty(), he.ident.is_empty()) {
-        (false, false) => format!("{}/{}", le.ident, he.ident),
-        (false, true) => le.ident.clone(),
-        _ => he.ident.clone(),
-    };
     let mut results = Vec::with_capacity(2);
     for (this, other, end) in [(&le, &he, End::Low), (&he, &le, End::High)] {
         if !this.exists() {
@@ -1226,23 +1295,23 @@ fn runway_end(ctx: &EndContext<'_>, this: &EndData, other: &EndData, end: End) -
     let (lat_deg, lon_deg) = this
         .position()
         .ok_or_else(|| fail(SkipReason::NoCoordinates))?;
-    let (heading_deg, heading_from) = match (this.heading_deg, other.position()) {
-        (Some(h), _) => (h.rem_euclid(360.0), HeadingFrom::Data),
-        (None, Some((olat, olon))) if (olat, olon) != (lat_deg, lon_deg) => {
-            (bearing_deg(lat_deg, lon_deg, olat, olon), HeadingFrom::Ends)
-        }
-        (None, _) => return Err(fail(SkipReason::NoHeading)),
+    let ends_bearing_deg = other
+        .position()
+        .filter(|&p| p != (lat_deg, lon_deg))
+        .map(|(olat, olon)| bearing_deg(lat_deg, lon_deg, olat, olon));
+    let (heading_deg, heading_from) = match (this.heading_deg, ends_bearing_deg, other.heading_deg)
+    {
+        (Some(h), _, _) => (h.rem_euclid(360.0), HeadingFrom::Data),
+        (None, Some(b), _) => (b, HeadingFrom::Ends),
+        (None, None, Some(h)) => ((h + 180.0).rem_euclid(360.0), HeadingFrom::OtherEnd),
+        (None, None, None) => return Err(fail(SkipReason::NoHeading)),
     };
-    let (elevation_ft, elevation_from) = match (this.elevation_ft, ctx.airport) {
-        (Some(e), _) => (e, ElevationFrom::RunwayEnd),
-        (
-            None,
-            Some(Airport {
-                elevation_ft: Some(e),
-                ..
-            }),
-        ) => (*e, ElevationFrom::Airport),
-        _ => return Err(fail(SkipReason::NoElevation)),
+    let airport_ft = ctx.airport.and_then(|a| a.elevation_ft);
+    let (elevation_ft, elevation_from) = match (this.elevation_ft, other.elevation_ft, airport_ft) {
+        (Some(e), _, _) => (e, ElevationFrom::RunwayEnd),
+        (None, Some(e), _) => (e, ElevationFrom::OtherEnd),
+        (None, None, Some(e)) => (e, ElevationFrom::Airport),
+        (None, None, None) => return Err(fail(SkipReason::NoElevation)),
     };
     let displaced_m = this.displaced_ft.unwrap_or(0.0) * FT_TO_M;
     if displaced_m >= ctx.length_m {
@@ -1264,30 +1333,17 @@ fn runway_end(ctx: &EndContext<'_>, this: &EndData, other: &EndData, end: End) -
         return Err(fail(SkipReason::OutsideRadius));
     }
     let alt_m = elevation_ft * FT_TO_M;
-    let limit = |what: &str, v: f64, unit: &str, min: f64, max: f64| {
-        if (min..=max).contains(&v) {
-            Ok(())
-        } else {
-            Err(fail(SkipReason::OutsideMascLimits(format!(
-                "{what} {v:.1} {unit} outside the sites format's {min}–{max} {unit}"
-            ))))
+    for (what, v_m, min_m, max_m) in [
+        ("length", usable_m, MASC_MIN_LENGTH_M, MASC_MAX_LENGTH_M),
+        ("width", ctx.width_m, MASC_MIN_WIDTH_M, MASC_MAX_WIDTH_M),
+        ("elevation", alt_m, MASC_MIN_ALT_M, MASC_MAX_ALT_M),
+    ] {
+        if !(min_m..=max_m).contains(&v_m) {
+            return Err(fail(SkipReason::OutsideMascLimits(format!(
+                "{what} {v_m:.1} m outside the sites format's {min_m}–{max_m} m"
+            ))));
         }
-    };
-    limit(
-        "length",
-        usable_m,
-        "m",
-        MASC_MIN_LENGTH_M,
-        MASC_MAX_LENGTH_M,
-    )?;
-    limit(
-        "width",
-        ctx.width_m,
-        "m",
-        MASC_MIN_WIDTH_M,
-        MASC_MAX_WIDTH_M,
-    )?;
-    limit("elevation", alt_m, "m", MASC_MIN_ALT_M, MASC_MAX_ALT_M)?;
+    }
     Ok(RunwayEndSite {
         name: name.clone(),
         airport_ident: ctx.ident.to_string(),
@@ -1304,6 +1360,7 @@ fn runway_end(ctx: &EndContext<'_>, this: &EndData, other: &EndData, end: End) -
         elevation_from,
         heading_deg,
         heading_from,
+        ends_bearing_deg,
         displaced_m,
         length_m: usable_m,
         width_m: ctx.width_m,
@@ -1368,7 +1425,7 @@ pub fn render_toml(ex: &Extraction, from: &Provenance) -> String {
     ));
     match &from.airports_file {
         Some(a) => line(&format!("#   airports: {}", comment_text(a))),
-        None => line("#   airports: none given (no airport names, no elevation fallback)"),
+        None => line("#   airports: none given (no airport names, elevations or positions)"),
     }
     line(&format!(
         "# Filter: landing thresholds within {} km (great-circle, mean sphere) of {}, {};",
@@ -1413,13 +1470,21 @@ pub fn render_toml(ex: &Extraction, from: &Provenance) -> String {
             site.line,
             site.distance_m / 1000.0
         ));
-        let heading = match site.heading_from {
-            HeadingFrom::Data => "heading from the data",
-            HeadingFrom::Ends => "heading computed from the two ends' coordinates",
+        let heading = match (site.heading_from, site.heading_mismatch()) {
+            (HeadingFrom::Data, None) => "heading from the data".to_string(),
+            (HeadingFrom::Data, Some(ends_deg)) => format!(
+                "heading from the data, though the two ends' coordinates give {ends_deg:.1}°"
+            ),
+            (HeadingFrom::Ends, _) => "heading computed from the two ends' coordinates".to_string(),
+            (HeadingFrom::OtherEnd, _) => {
+                "heading: the other end's + 180° (this end has none, the other no coordinates)"
+                    .to_string()
+            }
         };
         let elevation = match site.elevation_from {
             ElevationFrom::RunwayEnd => "elevation of the runway end",
-            ElevationFrom::Airport => "elevation of the airport (the end has none)",
+            ElevationFrom::OtherEnd => "elevation of the other end (this end has none)",
+            ElevationFrom::Airport => "elevation of the airport (neither end has one)",
         };
         let displaced = if site.displaced_m > 0.0 {
             format!(
@@ -1466,9 +1531,10 @@ fn civil_from_days(days: i64) -> (i64, u32, u32) {
     // Shift the origin to 0000-03-01, the start of a 400-year era.
     let z = days + 719_468;
     let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097); // day of the era, 0..=146096
-                                     // Years of the era: 365 days each, plus a leap day every 4 years, minus
-                                     // one every 100, plus one every 400.
+    // Day of the era, 0..=146096.
+    let doe = z.rem_euclid(146_097);
+    // Years of the era: 365 days each, plus a leap day every 4 years, minus
+    // one every 100, plus one every 400.
     let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
     let doy = doe - (365 * yoe + yoe / 4 - yoe / 100); // day of the March year
     let mp = (5 * doy + 2) / 153; // month from March, 0..=11
@@ -1486,6 +1552,14 @@ mod tests {
 
     fn world() -> Filter {
         Filter::from_cli("0,0", MAX_RADIUS_KM, None, None).unwrap()
+    }
+
+    fn provenance() -> Provenance {
+        Provenance {
+            runways_file: "t.csv".to_string(),
+            airports_file: None,
+            generated_utc: format_utc(0),
+        }
     }
 
     fn extract(rows: &str, airports: Option<&Airports>, filter: &Filter) -> Extraction {
@@ -1520,6 +1594,37 @@ mod tests {
         let bad = recs[3].as_ref().unwrap_err();
         assert_eq!(bad.line, 4);
         assert!(bad.message.contains("never closes"), "{bad:?}");
+        assert_eq!(recs.len(), 4);
+    }
+
+    #[test]
+    fn an_unclosed_quote_mid_file_does_not_swallow_the_rows_after_it() {
+        // Given OurAirports-style quoting with a quote left open on line 3:
+        // read on, it would close on line 4's first quote.
+        let text = "\"id\",\"ident\",\"n\"\n1,\"A\",\"x\"\n2,\"B,y\n3,\"C\",\"z\"\n4,\"D\",\"w\"\n";
+        let recs = parse_csv(text);
+        // Then line 3 is reported, and every row after it is read on its own.
+        assert_eq!(recs.len(), 5);
+        let bad = recs[2].as_ref().unwrap_err();
+        assert_eq!(bad.line, 3);
+        assert!(bad
+            .message
+            .starts_with("field 2 opens a quote that does not close on its line"));
+        let good: Vec<(usize, &str)> = recs
+            .iter()
+            .filter_map(|r| r.as_ref().ok())
+            .map(|r| (r.line, r.fields[1].as_str()))
+            .collect();
+        assert_eq!(good, [(1, "ident"), (2, "A"), (4, "C"), (5, "D")]);
+        // And a record whose quotes span lines well-formed but with the
+        // wrong number of fields is also reported, the lines after it read.
+        let recs = parse_csv("a,b\n\"x\ny\",2,3\nc,d\n\"p\nq\",r\n");
+        assert_eq!(recs[1].as_ref().unwrap_err().line, 2);
+        assert_eq!(recs[2].as_ref().unwrap().fields, ["y\"", "2", "3"]);
+        assert_eq!(recs[3].as_ref().unwrap().fields, ["c", "d"]);
+        assert_eq!(recs[4].as_ref().unwrap().fields, ["p\nq", "r"]);
+        assert_eq!(recs[4].as_ref().unwrap().line, 5);
+        assert_eq!(recs.len(), 5);
     }
 
     #[test]
@@ -1685,6 +1790,92 @@ mod tests {
         assert!((ex.sites[0].alt_m - 304.8).abs() < 1e-9);
         assert_eq!(ex.sites[0].elevation_from, ElevationFrom::Airport);
         assert_eq!(ex.sites[0].airport_name.as_deref(), Some("Field, Test"));
+    }
+
+    #[test]
+    fn an_end_without_heading_or_elevation_takes_the_other_ends() {
+        // Given a runway whose le end has no coordinates, and whose he end
+        // no heading and no elevation.
+        let row = "1,XG,3000,75,ASP,0,07,,,120,250,,25,35.0,-117.0,,,";
+        let ex = extract(row, None, &world());
+        // Then le cannot be placed, and he lands towards 250° − 180° from
+        // its own coordinates at le's 120 ft.
+        assert_eq!(ex.skips.len(), 1);
+        assert_eq!(ex.skips[0].reason, SkipReason::NoCoordinates);
+        let [he] = &ex.sites[..] else {
+            panic!("{:?}", ex.sites)
+        };
+        assert_eq!(he.heading_from, HeadingFrom::OtherEnd);
+        assert!((he.heading_deg - 70.0).abs() < 1e-9, "{}", he.heading_deg);
+        assert_eq!(he.elevation_from, ElevationFrom::OtherEnd);
+        assert!((he.alt_m - 120.0 * FT_TO_M).abs() < 1e-9);
+        // And the site's comment says which fallbacks were used.
+        let text = render_toml(&ex, &provenance());
+        assert!(text.contains("heading: the other end's + 180°"), "{text}");
+        assert!(text.contains("elevation of the other end (this end has none)"));
+        // And the other end's elevation comes before the airport's.
+        let airports = parse_airports(
+            "ident,type,name,elevation_ft\nXG,small_airport,G,999\n",
+            "a.csv",
+        )
+        .unwrap();
+        let ex = extract(row, Some(&airports), &world());
+        assert_eq!(ex.sites[0].elevation_from, ElevationFrom::OtherEnd);
+    }
+
+    #[test]
+    fn a_data_heading_off_the_ends_bearing_is_kept_and_reported() {
+        // Given an east-west runway whose le heading says 100° (10° off the
+        // ends' 90°) and whose he heading says 271° (1° off).
+        let ex = extract(
+            "1,XH,3000,75,ASP,0,09,10.0,20.0,100,100,,27,10.0,20.01,100,271,",
+            None,
+            &world(),
+        );
+        // Then both ends keep the data's heading, and only le is reported.
+        assert_eq!(ex.sites[0].heading_deg, 100.0);
+        assert_eq!(ex.sites[1].heading_deg, 271.0);
+        let warnings = ex.warnings();
+        assert_eq!(warnings.len(), 1, "{warnings:?}");
+        assert!(
+            warnings[0].starts_with(
+                "line 2: XH 09: heading 100.0° in the data, 90.0° from the two ends' coordinates"
+            ),
+            "{warnings:?}"
+        );
+        let text = render_toml(&ex, &provenance());
+        assert!(text.contains("heading from the data, though the two ends' coordinates give 90.0°"));
+        // And 00CA 04's 50° against its ends' 48.2° (the real row, with an
+        // elevation added) is within the tolerance.
+        let ex = extract(
+            "1,00CA,6000,80,ASPH,0,04,35.349300384521484,-116.89299774169922,3038,50,,\
+             22,35.36029815673828,-116.87799835205078,3038,,",
+            None,
+            &world(),
+        );
+        let bearing = ex.sites[0].ends_bearing_deg.unwrap();
+        assert!((bearing - 48.17).abs() < 0.01, "{bearing}");
+        assert!(ex.warnings().is_empty());
+    }
+
+    #[test]
+    fn a_row_without_any_position_cannot_be_placed() {
+        // Given a (closed) runway with no coordinates at either end.
+        let row = "1,XK,3000,75,ASP,1,05,,,10,45,,23,,,10,225,";
+        let filter = Filter::from_cli("1,1", 100.0, None, None).unwrap();
+        // Then without airports.csv it is counted as such, not as closed.
+        let ex = extract(row, None, &filter);
+        assert_eq!(ex.skips.len(), 1);
+        assert_eq!((ex.skips[0].line, ex.skips[0].scope), (2, Scope::Row));
+        assert_eq!(ex.summary().to_string(), "1 row: cannot be placed");
+        // And an airport position in the area lets its own problems show.
+        let airports = parse_airports(
+            "ident,type,name,elevation_ft,latitude_deg,longitude_deg\nXK,small_airport,K,10,1,1\n",
+            "a.csv",
+        )
+        .unwrap();
+        let ex = extract(row, Some(&airports), &filter);
+        assert_eq!(ex.skips[0].reason, SkipReason::ClosedRunway);
     }
 
     #[test]

@@ -176,6 +176,8 @@ enum CliError {
     Signing(#[from] masc::link::signing::SigningError),
     #[error(transparent)]
     Sites(#[from] masc::airports::SitesError),
+    #[error("{}: no [[site]] to plan over: its [[rally]] points are the autopilot's, downloaded by the daemon in flight — fly it through the bridge (masc demo --scenario …)", .0.display())]
+    OnlyRally(PathBuf),
 }
 
 fn parse_overrides(raw: &[String]) -> Result<Vec<(String, String)>, CliError> {
@@ -501,6 +503,9 @@ fn write_sites(
     let runways_name = runways.display().to_string();
     let ex = db::extract_sites(&read(runways)?, &runways_name, airports_db.as_ref(), filter)?;
     report_skips(&runways_name, &ex.skips);
+    for w in ex.warnings() {
+        eprintln!("{runways_name}: {w}; warning");
+    }
     ex.require_sites()?;
     // A clock before 1970 only spoils the header's date.
     let unix_s = std::time::SystemTime::now()
@@ -516,12 +521,29 @@ fn write_sites(
     );
     let target = match out {
         Some(path) => {
-            std::fs::write(path, &text).map_err(|source| CliError::Write {
-                path: path.to_path_buf(),
-                source,
-            })?;
-            // Proof that `masc run --sites` will take it, before anyone relies on it.
-            SiteSet::load(path)?;
+            // Written beside the target (a rename is atomic within one file
+            // system) and renamed over it only once `SiteSet::load` takes it:
+            // `masc run --sites` never finds a file that fails, and an old
+            // target stays untouched until the new one is proven.
+            let name = path.file_name().unwrap_or_default().to_string_lossy();
+            let tmp = path.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
+            let written = std::fs::write(&tmp, &text)
+                .map_err(|source| CliError::Write {
+                    path: tmp.clone(),
+                    source,
+                })
+                .and_then(|()| Ok(SiteSet::load(&tmp)?))
+                .and_then(|_| {
+                    std::fs::rename(&tmp, path).map_err(|source| CliError::Write {
+                        path: path.to_path_buf(),
+                        source,
+                    })
+                });
+            if written.is_err() {
+                // Best effort: the error that matters is the one returned.
+                let _ = std::fs::remove_file(&tmp);
+            }
+            written?;
             path.display().to_string()
         }
         None => {
@@ -566,7 +588,11 @@ fn load_scenario_setup(
     scenario: &Path,
 ) -> Result<(masc::planner::Setup, Scenario, AircraftProfile), CliError> {
     let p = DaemonParams::load(params, &[])?;
-    let scenario = Scenario::load(scenario)?;
+    let path = scenario;
+    let scenario = Scenario::load(path)?;
+    if scenario.sites.is_empty() {
+        return Err(CliError::OnlyRally(path.to_path_buf()));
+    }
     // The scenario names its aircraft; the profile lives beside the parameters.
     let profile_path = p.profile_path(&scenario.aircraft);
     let profile = AircraftProfile::load(&profile_path)?;

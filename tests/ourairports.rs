@@ -224,11 +224,16 @@ fn every_runway_end_of_the_real_excerpt_matches_the_source() {
         "runways.csv: line 7: KEZS ALL/WAY: surface \"WATER\"",
         "runways.csv: line 12: KJST 10/28: closed runway",
         "runways.csv: line 17: KLGA H1: no threshold coordinates",
-        "runways.csv: line 19: KSP 12/30: surface unknown (empty)",
+        "runways.csv: line 19: KSP 12/30: no coordinates at either end and no airport position",
     ] {
         assert!(err.contains(line), "{line}\n{err}");
     }
     assert!(err.contains("masc sites: 28 sites written"), "{err}");
+    // KSP is not in airports.csv: it counts as unplaceable, not as its surface.
+    assert!(err.contains("1 row: cannot be placed"), "{err}");
+    // The real headings agree with their ends' bearings within 3° (00CA 04,
+    // the worst, by 1.8°): no warning.
+    assert!(!err.contains("warning"), "{err}");
     // The header says where the data came from, and to check it.
     let text = std::fs::read_to_string(&out).unwrap();
     assert!(text.contains("OurAirports") && text.contains("public-domain"));
@@ -379,14 +384,24 @@ fn bad_rows_are_reported_with_their_line_and_skipped() {
             "XTST 07/25: column le_latitude_deg: \"40.7x\": not a number",
         ),
         (7, "XTST 14: no threshold coordinates"),
-        (10, "malformed row: field 6: text after its closing quote"),
-        (11, "XTST W1/W2: surface \"WATER\""),
+        (
+            8,
+            "malformed row: field 21 opens a quote that does not close on its line",
+        ),
+        (11, "malformed row: field 6: text after its closing quote"),
+        (12, "XTST W1/W2: surface \"WATER\""),
+        (
+            13,
+            "XTST 11: heading 103.0° in the data, 90.0° from the two ends' coordinates; \
+             the data's is used, check which is right; warning",
+        ),
     ] {
         let want = format!("{file}: line {line}: {what}");
         assert!(err.contains(&want), "{want}\n{err}");
     }
-    // Then the good ends are written: both of line 2, the he end of line 7
-    // and both of the two-line record on lines 8–9.
+    // Then the good ends are written: both of line 2, the he end of line 7,
+    // both of the two-line record on lines 9–10 (line 8's open quote does
+    // not swallow it) and both of line 13, with the data's headings.
     let text = String::from_utf8(o.stdout).unwrap();
     let names: Vec<&str> = text
         .lines()
@@ -399,15 +414,18 @@ fn bad_rows_are_reported_with_their_line_and_skipped() {
             "\"XTST 27\"",
             "\"XTST 32\"",
             "\"XTST 01\"",
-            "\"XTST 19\""
+            "\"XTST 19\"",
+            "\"XTST 11\"",
+            "\"XTST 29\""
         ]
     );
     assert!(
-        err.contains("masc sites: 5 sites written to stdout from 9 rows"),
+        err.contains("masc sites: 7 sites written to stdout from 11 rows"),
         "{err}"
     );
     assert!(err.contains("1 row: closed runway"), "{err}");
-    assert!(err.contains("2 rows: malformed row"), "{err}");
+    assert!(err.contains("3 rows: malformed row"), "{err}");
+    assert_eq!(err.matches("; warning").count(), 1, "{err}");
     // The he end of line 7 lands from its threshold displaced 200 ft
     // towards 320°.
     let p = scratch("bad.toml");
@@ -419,6 +437,61 @@ fn bad_rows_are_reported_with_their_line_and_skipped() {
     assert!(dn.hypot(de) < 0.5);
     assert!((alt - 30.0 * FT_M).abs() < 0.06);
     assert!((s32.length_m - 2800.0 * FT_M).abs() < 0.06);
+    // And line 13's le end keeps its data heading despite the warning.
+    let s11 = set.sites.iter().find(|s| s.name == "XTST 11").unwrap();
+    assert!((s11.runway_heading_rad.to_degrees() - 103.0).abs() < 1e-6);
+}
+
+#[test]
+fn the_sites_file_is_replaced_only_by_one_that_loads() {
+    // Given an old sites file in a directory of its own.
+    let dir = scratch("replace");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let target = dir.join("sites.toml");
+    std::fs::write(&target, "# old\n").unwrap();
+    let entries = || {
+        let mut names: Vec<String> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        names
+    };
+    let run = |runways: &Path, out: &Path| {
+        masc(&sites_args(
+            path_str(runways),
+            &[
+                "--near",
+                "40.75,-74.10",
+                "--radius-km",
+                "50",
+                "--out",
+                path_str(out),
+            ],
+        ))
+    };
+    // When a run fails, the old file stays as it was.
+    let o = run(&data("runways-unusable.csv"), &target);
+    assert!(!o.status.success());
+    assert_eq!(std::fs::read_to_string(&target).unwrap(), "# old\n");
+    // When a run succeeds, the new file replaces it and nothing else is left.
+    let o = run(&data("runways.csv"), &target);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(!SiteSet::load(&target).unwrap().sites.is_empty());
+    assert_eq!(entries(), ["sites.toml"]);
+    // When the new file, written and checked, cannot be put in place (the
+    // target is a directory), it is removed and the error names the target.
+    let blocked = dir.join("blocked.toml");
+    std::fs::create_dir(&blocked).unwrap();
+    let o = run(&data("runways.csv"), &blocked);
+    assert!(!o.status.success());
+    let err = stderr(&o);
+    assert!(
+        err.contains(&format!("cannot write {}", blocked.display())),
+        "{err}"
+    );
+    assert_eq!(entries(), ["blocked.toml", "sites.toml"]);
 }
 
 #[test]
