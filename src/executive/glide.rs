@@ -105,6 +105,12 @@ impl LiveGlide {
         self.guidance.set_downwind_trim(trim_m);
     }
 
+    /// The sinking air measured on the way, m/s ≥ 0
+    /// (`Guidance::set_sinking_air`).
+    pub fn set_sinking_air(&mut self, sink_mps: f64) {
+        self.guidance.set_sinking_air(sink_mps);
+    }
+
     /// In the loiter at `height_m`: its height over what the approach from
     /// the circle needs, and a lap's loss.
     pub fn loiter_state(&self, height_m: f64) -> Option<LoiterState> {
@@ -123,10 +129,14 @@ impl LiveGlide {
         &self.guidance.geometry
     }
 
-    /// The pattern as flown so far, for the re-plan to continue.
+    /// The pattern as flown so far, for the re-plan to continue — in still
+    /// air, as every fast-time flight (the sinking air measured is the live
+    /// glide's correction, not the plan's model).
     pub fn pattern(&self) -> Pattern {
+        let mut guidance = self.guidance.clone();
+        guidance.set_sinking_air(0.0);
         Pattern {
-            guidance: self.guidance.clone(),
+            guidance,
             follower: self.follower.clone(),
         }
     }

@@ -15,6 +15,7 @@ pub mod context;
 pub mod decision;
 pub mod glide;
 pub mod ground;
+pub mod netto;
 pub mod roughness;
 
 use std::sync::Arc;
@@ -44,6 +45,7 @@ pub use context::{GlideContext, PlanJob, PlanReason, PlanResult, WindMean};
 use decision::{Decision, DecisionRules, SiteDecisions, Verdict};
 pub use glide::LiveGlide;
 use ground::GroundLink;
+use netto::VerticalAir;
 use roughness::AirRoughness;
 
 /// A control step runs when this fraction of the setpoint period has passed
@@ -203,6 +205,8 @@ pub struct Executive {
     wind_mean: WindMean,
     /// How rough the air is, from the reported airspeed: raises the plan's sink.
     roughness: AirRoughness,
+    /// The vertical air of the glide so far, from its energy (`netto`).
+    vertical_air: VerticalAir,
     /// custom_mode of the latest HEARTBEAT.
     mode: Option<u32>,
     mode_name: String,
@@ -257,6 +261,7 @@ impl Executive {
             on_recovery: params.monitor.on_recovery,
             wind_mean: WindMean::new(params.planner.wind_mean_time_constant_s),
             roughness: AirRoughness::new(roughness::TIME_CONSTANT_S),
+            vertical_air: VerticalAir::new(),
             ground: GroundLink::new(params.executive.statustext_interval_s),
             flavour,
             autopilot,
@@ -622,6 +627,8 @@ impl Executive {
         };
         let e = &r.plan.evaluations[i];
         self.glide = Some(LiveGlide::new(&ctx.setup, i, e, &r.start));
+        // The air of an earlier glide is not this one's.
+        self.vertical_air = VerticalAir::new();
         self.stage = Stage::Gliding;
         self.note("phase", json!({ "phase": Phase::Cruise, "site": e.site }));
         if !self.cfg.take_control {
@@ -996,9 +1003,19 @@ impl Executive {
             self.resume(t_s, now);
         }
         let wind = self.wind_ne_mps(state);
+        self.vertical_air.update(&s, &ctx.setup.glider);
+        let vertical_air_mps = self.vertical_air.mps();
         let Some(glide) = self.glide.as_mut() else {
             return;
         };
+        // What the estimate cannot tell from the gusts is not relied on:
+        // only sinking beyond the air's roughness (its 1 s airspeed change,
+        // `roughness`) counts.
+        let band_mps = self.roughness.sigma_mps().unwrap_or(0.0);
+        glide.set_sinking_air(
+            self.params.guidance.measured_sink_frac
+                * (-vertical_air_mps.unwrap_or(0.0) - band_mps).max(0.0),
+        );
         if glide.last().is_some()
             && glide.since_last_step_s(t_s) < STEP_PERIOD_TOLERANCE * self.setpoint_period_s
         {
@@ -1009,10 +1026,10 @@ impl Executive {
         };
         let site = glide.site_name.clone();
         if let Some((_, to)) = step.phase_change {
-            tracing::info!(phase = to.name(), site = %site, height_agl_m = step.guidance.height_agl_m, "phase");
+            tracing::info!(phase = to.name(), site = %site, height_agl_m = step.guidance.height_agl_m, vertical_air_mps, "phase");
             self.note(
                 "phase",
-                json!({ "phase": to, "site": site, "height_agl_m": step.guidance.height_agl_m }),
+                json!({ "phase": to, "site": site, "height_agl_m": step.guidance.height_agl_m, "vertical_air_mps": vertical_air_mps }),
             );
             self.say(
                 MavSeverity::MAV_SEVERITY_NOTICE,

@@ -437,6 +437,10 @@ pub struct Guidance {
     downwind_entry: Option<(f64, f64)>,
     /// The side the S-turns on the final are heading to: +1 right, −1 left.
     weave_sign: f64,
+    /// Sinking air measured on the way (m/s, ≥ 0; `set_sinking_air`),
+    /// taken to last the rest of the pattern: 0 in the planner's fast-time
+    /// flights, which fly still air (and their own samples).
+    sinking_air_mps: f64,
 }
 
 /// The downwind leg never grows past its planned length by more than this,
@@ -446,6 +450,10 @@ const DOWNWIND_STRETCH_MAX_M: f64 = 3000.0;
 /// The share of the height rising air gives on the downwind leg that
 /// lengthens it (with S-turns to fly off the rest on the final).
 const DOWNWIND_GAIN_SPENT_FRAC: f64 = 0.5;
+/// Sinking air beyond this is taken as this, m/s: the 30 % steeper final
+/// covers 1.1 m/s; twice that is the most a sustained downdraft near the
+/// ground was seen to be (JSBSim Milspec flight logs).
+pub const MAX_SINKING_AIR_MPS: f64 = 2.0;
 
 /// S-turns on the final: above the final's path by this much, m, they
 /// begin; by [`S_TURN_FULL_M`] more, the course offset is the largest.
@@ -515,6 +523,7 @@ impl Guidance {
             downwind_trim_m: 0.0,
             downwind_entry: None,
             weave_sign: 1.0,
+            sinking_air_mps: 0.0,
         }
     }
 
@@ -556,6 +565,25 @@ impl Guidance {
 
     pub fn downwind_trim_m(&self) -> f64 {
         self.downwind_trim_m
+    }
+
+    /// The air the glide is sinking in, m/s (≥ 0; rising air is not relied
+    /// on: it says nothing of the base and final, see
+    /// [`Guidance::downwind_length_m`]), measured on the way
+    /// (`executive::netto`). Until the base turn the downwind leg is
+    /// shortened by the height it would cost over the rest of the pattern;
+    /// on the final the path is that much steeper. Non-finite values count
+    /// as none.
+    pub fn set_sinking_air(&mut self, sink_mps: f64) {
+        self.sinking_air_mps = if sink_mps.is_finite() {
+            sink_mps.clamp(0.0, MAX_SINKING_AIR_MPS)
+        } else {
+            0.0
+        };
+    }
+
+    pub fn sinking_air_mps(&self) -> f64 {
+        self.sinking_air_mps
     }
 
     /// Sets the downwind trim (non-finite values are ignored). It matters
@@ -787,7 +815,15 @@ impl Guidance {
                     let planned = (length_m + self.downwind_trim_m).max(0.0);
                     let along = (p - g.downwind_start_ne_m).dot(&(-dir));
                     self.downwind_entry.get_or_insert((along, h_energy));
-                    downwind_now_m = self.downwind_length_m(planned, along, h_energy);
+                    // What the measured sinking air will take over the rest
+                    // of the pattern (the leg left, the base, the final), if
+                    // it lasts: the leg is shortened for it now, while there
+                    // is still a leg to shorten.
+                    let rest_m = (planned - along).max(0.0)
+                        + std::f64::consts::PI * g.loiter_radius_m
+                        + g.final_length_m;
+                    let debt_m = self.sinking_air_mps * rest_m / v_tas.max(1.0);
+                    downwind_now_m = self.downwind_length_m(planned, along, h_energy - debt_m);
                     if along >= downwind_now_m {
                         // The base turn begins abeam of here (a leg cut
                         // short by sinking air turns at once).
@@ -897,9 +933,12 @@ impl Guidance {
                     let to_go = to_aim_along.max(0.0);
                     // Above the glide path fly faster (a steeper glide); below it,
                     // best glide is all there is.
+                    // ... and in the air it is sinking in (`set_sinking_air`).
                     let glide_slope_now = {
                         let (vg, _) = ground_speed_along(dir, v_tas, wind);
-                        glider.sink_eas_mps(glider.best_glide_mps, 0.0) * k_tas / vg
+                        (glider.sink_eas_mps(glider.best_glide_mps, 0.0) * k_tas
+                            + self.sinking_air_mps)
+                            / vg
                     };
                     let high_m =
                         h - (g.runway.height_m + g.final_path_height_now_m(to_go, glide_slope_now));

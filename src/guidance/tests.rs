@@ -426,3 +426,57 @@ fn the_downwind_leg_follows_the_height_actually_lost_on_it() {
         "{corrected}"
     );
 }
+
+#[test]
+fn measured_sinking_air_turns_the_base_early_for_what_the_rest_of_the_pattern_will_lose() {
+    let g = glider();
+    let start = at(-8000.0, 3000.0, 2500.0, 0.0);
+    let geo = LandingGeometry::new(runway(), &start, [0.0, 0.0], &g, &cfg());
+    let near = at(
+        geo.loiter_center_ne_m.x - geo.loiter_radius_m,
+        geo.loiter_center_ne_m.y,
+        2000.0,
+        0.0,
+    );
+    let u2 = geo.downwind_start_ne_m;
+    let south = std::f64::consts::PI;
+    let h0 = geo.cutoff_height_m + 100.0;
+    let planned = 100.0 / (geo.final_slope + geo.downwind_slope);
+    let on_downwind = |sink_mps: f64| {
+        let mut gd = Guidance::new(geo, &start, cfg());
+        gd.set_sinking_air(sink_mps);
+        gd.update(&near, [0.0, 0.0], &g);
+        gd.update(&at(u2.x, u2.y, h0, south), [0.0, 0.0], &g);
+        gd
+    };
+    // Given the aircraft 30 % along the leg, on its slope.
+    let along = 0.3 * planned;
+    let s = at(u2.x - along, u2.y, h0 - along * geo.downwind_slope, south);
+    // When the air is still, the leg goes on.
+    let mut still = on_downwind(0.0);
+    still.update(&s, [0.0; 2], &g);
+    assert!(
+        matches!(still.leg(), Leg::Downwind { .. }),
+        "{:?}",
+        still.leg()
+    );
+    // When it sinks at 1 m/s, the rest of the pattern (the leg left, the
+    // base, the final: about 70 s) would cost about 70 m: more than the
+    // 70 % of the 100 m surplus still in hand, so the base turn begins now.
+    let rest_m =
+        (planned - along) + std::f64::consts::PI * geo.loiter_radius_m + geo.final_length_m;
+    let v_tas = g.tas(g.best_glide_mps, s.height_m);
+    assert!(
+        rest_m / v_tas > 0.7 * 100.0,
+        "the case needs a debt above the surplus left"
+    );
+    let mut sunk = on_downwind(1.0);
+    sunk.update(&s, [0.0; 2], &g);
+    assert!(matches!(sunk.leg(), Leg::Base { .. }), "{:?}", sunk.leg());
+    // Rising air is not relied on; a non-finite reading is none.
+    let mut gd = Guidance::new(geo, &start, cfg());
+    gd.set_sinking_air(-2.0);
+    assert_eq!(gd.sinking_air_mps(), 0.0);
+    gd.set_sinking_air(f64::NAN);
+    assert_eq!(gd.sinking_air_mps(), 0.0);
+}

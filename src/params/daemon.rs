@@ -122,6 +122,10 @@ pub struct GuidanceParams {
     pub touchdown_frac: f64,
     pub final_slope_margin_frac: f64,
     pub s_turn_max_deg: f64,
+    /// The share of the sinking air measured in the glide
+    /// (`executive::netto`) that the rest of the pattern is flown for
+    /// (0: none, the still-air pattern; 1: all of it).
+    pub measured_sink_frac: f64,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -574,6 +578,13 @@ impl DaemonParams {
             "deg",
             0.0,
             60.0,
+        );
+        c.range(
+            "guidance.measured_sink_frac",
+            g.measured_sink_frac,
+            "",
+            0.0,
+            1.0,
         );
         c.range(
             "guidance.phase_hysteresis_m",
