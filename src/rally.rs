@@ -581,17 +581,8 @@ mod tests {
 
     mod sync {
         use super::*;
-        use crate::link::ids::{ComponentId, SystemId};
+        use crate::link::ids::test_addrs::{AP, ME};
         use mavlink::dialects::ardupilotmega::MISSION_COUNT_DATA;
-
-        const ME: ComponentAddr = ComponentAddr {
-            system: SystemId(245),
-            component: ComponentId(191),
-        };
-        const AP: ComponentAddr = ComponentAddr {
-            system: SystemId(1),
-            component: ComponentId(1),
-        };
 
         /// Serves `list` to every request `sync` sends until it is idle.
         fn serve(

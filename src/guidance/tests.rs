@@ -346,29 +346,64 @@ fn degenerate_inputs_give_finite_outputs() {
     }
 }
 
-#[test]
-fn the_downwind_leg_follows_the_height_actually_lost_on_it() {
-    let g = glider();
-    let start = at(-8000.0, 3000.0, 2500.0, 0.0);
-    let geo = LandingGeometry::new(runway(), &start, [0.0, 0.0], &g, &cfg());
-    let near = at(
-        geo.loiter_center_ne_m.x - geo.loiter_radius_m,
-        geo.loiter_center_ne_m.y,
-        2000.0,
-        0.0,
-    );
-    let u2 = geo.downwind_start_ne_m;
-    let south = std::f64::consts::PI;
-    let h0 = geo.cutoff_height_m + 100.0;
-    let planned = 100.0 / (geo.final_slope + geo.downwind_slope);
-    // Given a guidance that began the downwind leg at U' with 100 m to spare.
-    let on_downwind = || {
-        let mut gd = Guidance::new(geo, &start, cfg());
-        gd.update(&near, [0.0, 0.0], &g);
-        gd.update(&at(u2.x, u2.y, h0, south), [0.0, 0.0], &g);
+/// A guidance that began the downwind leg at U' with 100 m to spare, in
+/// air sinking at `sink_mps` as measured (`Guidance::set_sinking_air`).
+struct DownwindCase {
+    g: GliderParams,
+    start: GliderState,
+    geo: LandingGeometry,
+    /// U', the downwind start; south, the leg's direction.
+    u2: Vector2<f64>,
+    south: f64,
+    /// Height at U', m; the leg's planned length, m.
+    h0: f64,
+    planned: f64,
+}
+
+impl DownwindCase {
+    fn new() -> Self {
+        let g = glider();
+        let start = at(-8000.0, 3000.0, 2500.0, 0.0);
+        let geo = LandingGeometry::new(runway(), &start, [0.0, 0.0], &g, &cfg());
+        Self {
+            u2: geo.downwind_start_ne_m,
+            south: std::f64::consts::PI,
+            h0: geo.cutoff_height_m + 100.0,
+            planned: 100.0 / (geo.final_slope + geo.downwind_slope),
+            g,
+            start,
+            geo,
+        }
+    }
+
+    fn on_downwind(&self, sink_mps: f64) -> Guidance {
+        let geo = self.geo;
+        let near = at(
+            geo.loiter_center_ne_m.x - geo.loiter_radius_m,
+            geo.loiter_center_ne_m.y,
+            2000.0,
+            0.0,
+        );
+        let mut gd = Guidance::new(geo, &self.start, cfg());
+        gd.set_sinking_air(sink_mps);
+        gd.update(&near, [0.0, 0.0], &self.g);
+        gd.update(
+            &at(self.u2.x, self.u2.y, self.h0, self.south),
+            [0.0, 0.0],
+            &self.g,
+        );
         assert!(matches!(gd.leg(), Leg::Downwind { .. }));
         gd
-    };
+    }
+}
+
+#[test]
+fn the_downwind_leg_follows_the_height_actually_lost_on_it() {
+    let case = DownwindCase::new();
+    let (g, geo, u2, south) = (case.g.clone(), case.geo, case.u2, case.south);
+    let (h0, planned) = (case.h0, case.planned);
+    // Given a guidance that began the downwind leg at U' with 100 m to spare.
+    let on_downwind = || case.on_downwind(0.0);
     let along = 0.6 * planned;
     let height_on_slope = h0 - along * geo.downwind_slope;
     // When the aircraft is 60 % along and has lost what the slope says,
@@ -429,26 +464,10 @@ fn the_downwind_leg_follows_the_height_actually_lost_on_it() {
 
 #[test]
 fn measured_sinking_air_turns_the_base_early_for_what_the_rest_of_the_pattern_will_lose() {
-    let g = glider();
-    let start = at(-8000.0, 3000.0, 2500.0, 0.0);
-    let geo = LandingGeometry::new(runway(), &start, [0.0, 0.0], &g, &cfg());
-    let near = at(
-        geo.loiter_center_ne_m.x - geo.loiter_radius_m,
-        geo.loiter_center_ne_m.y,
-        2000.0,
-        0.0,
-    );
-    let u2 = geo.downwind_start_ne_m;
-    let south = std::f64::consts::PI;
-    let h0 = geo.cutoff_height_m + 100.0;
-    let planned = 100.0 / (geo.final_slope + geo.downwind_slope);
-    let on_downwind = |sink_mps: f64| {
-        let mut gd = Guidance::new(geo, &start, cfg());
-        gd.set_sinking_air(sink_mps);
-        gd.update(&near, [0.0, 0.0], &g);
-        gd.update(&at(u2.x, u2.y, h0, south), [0.0, 0.0], &g);
-        gd
-    };
+    let case = DownwindCase::new();
+    let (g, geo, u2, south) = (case.g.clone(), case.geo, case.u2, case.south);
+    let (h0, planned) = (case.h0, case.planned);
+    let on_downwind = |sink_mps: f64| case.on_downwind(sink_mps);
     // Given the aircraft 30 % along the leg, on its slope.
     let along = 0.3 * planned;
     let s = at(u2.x - along, u2.y, h0 - along * geo.downwind_slope, south);
@@ -474,7 +493,7 @@ fn measured_sinking_air_turns_the_base_early_for_what_the_rest_of_the_pattern_wi
     sunk.update(&s, [0.0; 2], &g);
     assert!(matches!(sunk.leg(), Leg::Base { .. }), "{:?}", sunk.leg());
     // Rising air is not relied on; a non-finite reading is none.
-    let mut gd = Guidance::new(geo, &start, cfg());
+    let mut gd = Guidance::new(geo, &case.start, cfg());
     gd.set_sinking_air(-2.0);
     assert_eq!(gd.sinking_air_mps(), 0.0);
     gd.set_sinking_air(f64::NAN);

@@ -25,3 +25,18 @@ impl fmt::Display for ComponentAddr {
         write!(f, "{}/{}", self.system.0, self.component.0)
     }
 }
+
+/// Addresses the unit tests use: a companion (245/191) and its autopilot (1/1).
+#[cfg(test)]
+pub(crate) mod test_addrs {
+    use super::{ComponentAddr, ComponentId, SystemId};
+
+    pub const ME: ComponentAddr = ComponentAddr {
+        system: SystemId(245),
+        component: ComponentId(191),
+    };
+    pub const AP: ComponentAddr = ComponentAddr {
+        system: SystemId(1),
+        component: ComponentId(1),
+    };
+}

@@ -335,17 +335,10 @@ impl Download {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::link::ids::test_addrs::{AP, ME};
     use crate::link::ids::{ComponentId, SystemId};
     use mavlink::dialects::ardupilotmega::{MavCmd, MavFrame, MISSION_COUNT_DATA};
 
-    const ME: ComponentAddr = ComponentAddr {
-        system: SystemId(245),
-        component: ComponentId(191),
-    };
-    const AP: ComponentAddr = ComponentAddr {
-        system: SystemId(1),
-        component: ComponentId(1),
-    };
     const RALLY: MavMissionType = MavMissionType::MAV_MISSION_TYPE_RALLY;
 
     fn download() -> Download {
