@@ -450,9 +450,9 @@ const DOWNWIND_STRETCH_MAX_M: f64 = 3000.0;
 /// The share of the height rising air gives on the downwind leg that
 /// lengthens it (with S-turns to fly off the rest on the final).
 const DOWNWIND_GAIN_SPENT_FRAC: f64 = 0.5;
-/// Sinking air beyond this is taken as this, m/s: the 30 % steeper final
-/// covers 1.1 m/s; twice that is the most a sustained downdraft near the
-/// ground was seen to be (JSBSim Milspec flight logs).
+/// Sinking air beyond this is taken as this, m/s: a larger reading is
+/// likelier gusts the 60 s window did not average out (it swung ±2.5 m/s
+/// at 25 % turbulence, JSBSim Milspec) than air that lasts.
 pub const MAX_SINKING_AIR_MPS: f64 = 2.0;
 
 /// S-turns on the final: above the final's path by this much, m, they
