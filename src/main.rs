@@ -345,10 +345,8 @@ fn real_main(command: Command) -> Result<(), CliError> {
             overrides,
         } => {
             let overrides = parse_overrides(&overrides)?;
-            let (mut p, aircraft, sites) = load_all(&params, &overrides, sites.as_deref())?;
-            // A recording cannot answer: the executive plans and says what it
-            // would fly, but asks for no mode and streams nothing.
-            p.executive.take_control = false;
+            let (p, aircraft, sites) = load_all(&params, &overrides, sites.as_deref())?;
+            let p = masc::replay::recording_params(p);
             let bytes = std::fs::read(&tlog).map_err(|source| CliError::Read {
                 path: tlog.clone(),
                 source,

@@ -7,6 +7,17 @@ use tokio::time::Instant;
 
 use crate::daemon::{Event, Session};
 use crate::link::tlog::TlogReader;
+use crate::params::DaemonParams;
+
+/// The parameters a replay runs with. A recording cannot answer: the
+/// executive plans and says what it would fly but asks for no mode and
+/// streams nothing, and no rally list is asked for (only the sites given
+/// count; a download would only time out into a warning).
+pub fn recording_params(mut p: DaemonParams) -> DaemonParams {
+    p.executive.take_control = false;
+    p.sites.use_rally_points = false;
+    p
+}
 
 /// What a replay went through.
 #[derive(Debug, Clone, Default)]

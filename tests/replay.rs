@@ -11,12 +11,14 @@ use masc::link::MavMessage;
 use masc::params::{AircraftProfile, DaemonParams, SiteSet};
 
 fn replay(params: &str, file: &str, sites: Option<&str>) -> Vec<Event> {
-    let p = DaemonParams::load_with_env(
-        &common::root().join("params").join(params),
-        &[],
-        std::iter::empty(),
-    )
-    .unwrap();
+    let p = masc::replay::recording_params(
+        DaemonParams::load_with_env(
+            &common::root().join("params").join(params),
+            &[],
+            std::iter::empty(),
+        )
+        .unwrap(),
+    );
     let profile = AircraftProfile::load(&p.aircraft_path()).unwrap();
     let sites = sites.map(|s| SiteSet::load(&common::root().join("params/sites").join(s)).unwrap());
     let bytes = std::fs::read(common::root().join("tests/data/recordings").join(file)).unwrap();
@@ -67,6 +69,22 @@ fn arduplane_engine_failure_is_declared_within_a_second() {
     let s = first(&ev, "site_selected").expect("a plan");
     assert_eq!(s.detail["sites"].as_array().unwrap().len(), 2);
     assert!(first(&ev, "rpm_source").is_some());
+}
+
+#[test]
+fn a_replay_commands_nothing_and_asks_for_no_rally_list() {
+    // A recording cannot answer. (The recordings span 6 s of wall clock at
+    // SITL's speed-up, less than a rally download takes to time out, so the
+    // parameters are what can be checked.)
+    let p = DaemonParams::load_with_env(
+        &common::root().join("params").join(ARDUPLANE),
+        &[],
+        std::iter::empty(),
+    )
+    .unwrap();
+    assert!(p.executive.take_control && p.sites.use_rally_points);
+    let r = masc::replay::recording_params(p);
+    assert!(!r.executive.take_control && !r.sites.use_rally_points);
 }
 
 #[test]
