@@ -26,7 +26,7 @@ use crate::link::{
     ComponentAddr, ComponentId, Frame, FrameEncoder, MavMessage, PeerTracker, SystemId,
 };
 use crate::params::{AircraftProfile, DaemonParams, SiteSet};
-use crate::rally::{RallySync, SyncEvent};
+use crate::rally::{RallyField, RallySync, SyncEvent};
 use crate::telemetry::{TelemetryDecoder, TelemetryEvent, VehicleState};
 
 /// How often timers (heartbeat loss, interval requests) are polled.
@@ -363,12 +363,7 @@ impl Session {
         }
         // New downloads wait while a glide is flown (it keeps its
         // candidates, and the link is its own).
-        let gliding = self.executive.as_ref().is_some_and(|ex| {
-            matches!(
-                ex.stage(),
-                crate::executive::Stage::Planning | crate::executive::Stage::Gliding
-            )
-        });
+        let gliding = self.executive.as_ref().is_some_and(Executive::in_glide);
         if let Some(r) = self.rally.as_mut() {
             let (msgs, event) = r.poll(now, !gliding);
             for m in msgs {
@@ -445,9 +440,7 @@ impl Session {
                 if let Some(im) = self.intervals.as_mut() {
                     im.restart(now);
                 }
-                if let Some(cancel) = self.rally.as_mut().and_then(|r| r.refresh_now(now)) {
-                    self.outbox.push(self.encoder.encode(&cancel));
-                }
+                self.refresh_rally(now);
             }
             PeerEvent::HeartbeatRegained { silent_for } => {
                 tracing::info!(
@@ -459,9 +452,7 @@ impl Session {
                 if let Some(im) = self.intervals.as_mut() {
                     im.restart(now);
                 }
-                if let Some(cancel) = self.rally.as_mut().and_then(|r| r.refresh_now(now)) {
-                    self.outbox.push(self.encoder.encode(&cancel));
-                }
+                self.refresh_rally(now);
                 self.emit(
                     "link_regained",
                     json!({ "silent_for_s": silent_for.as_secs_f64() }),
@@ -489,6 +480,14 @@ impl Session {
         }
     }
 
+    /// The autopilot rebooted or came back (its rally list may have
+    /// changed): download it again now, cancelling one under way.
+    fn refresh_rally(&mut self, now: Instant) {
+        if let Some(cancel) = self.rally.as_mut().and_then(|r| r.refresh_now(now)) {
+            self.outbox.push(self.encoder.encode(&cancel));
+        }
+    }
+
     /// A rally download's outcome: a new list goes to the executive (for
     /// the next failure), to the events and to the ground station; a list
     /// that cannot be read is a warning, and the last one read stays.
@@ -504,43 +503,46 @@ impl Session {
                 let home_m = self
                     .state()
                     .and_then(crate::executive::context::home_amsl_m);
-                let judged = home_m.map(|h| crate::rally::fields(&points, h, &self.params.sites));
+                let judged: Vec<_> = points
+                    .iter()
+                    .map(|p| home_m.map(|h| RallyField::from_point(p, h, &self.params.sites)))
+                    .collect();
                 let listed: Vec<_> = points
                     .iter()
-                    .map(|p| {
-                        let name = p.name();
-                        let field = judged
-                            .as_ref()
-                            .and_then(|(ok, _)| ok.iter().find(|f| f.name == name));
-                        let refused = judged
-                            .as_ref()
-                            .and_then(|(_, no)| no.iter().find(|e| e.site() == name));
+                    .zip(&judged)
+                    .map(|(p, field)| {
+                        let field = field.as_ref();
                         json!({
-                            "site": name,
+                            "site": p.name(),
                             "lat_deg": p.lat_deg,
                             "lon_deg": p.lon_deg,
                             "alt_m": p.alt_m,
                             "alt_ref": p.alt_ref,
-                            "elevation_m": field.map(|f| f.centre.alt_m),
-                            "refused": refused.map(ToString::to_string),
+                            "elevation_m": field.and_then(|f| f.as_ref().ok()).map(|f| f.centre.alt_m),
+                            "refused": field.and_then(|f| f.as_ref().err()).map(ToString::to_string),
                         })
                     })
                     .collect();
                 for why in &skipped {
                     tracing::warn!(why = %why, "rally list item skipped");
                 }
-                for why in judged.iter().flat_map(|(_, no)| no) {
+                let refused: Vec<_> = judged
+                    .iter()
+                    .flatten()
+                    .filter_map(|f| f.as_ref().err())
+                    .collect();
+                for why in &refused {
                     tracing::warn!(why = %why, "rally point not usable as a landing field");
                 }
                 let n = points.len();
-                let refused = skipped.len() + judged.as_ref().map_or(0, |(_, no)| no.len());
+                let usable = n - refused.len();
+                let refused = skipped.len() + refused.len();
                 tracing::info!(
                     count = n,
                     refused,
                     changed = !first,
                     "rally points loaded from the autopilot"
                 );
-                let usable = judged.as_ref().map_or(n, |(ok, _)| ok.len());
                 let text = match (first, refused) {
                     (true, 0) => format!("{usable} rally fields loaded"),
                     (false, 0) => format!("rally list changed: {usable} fields"),
@@ -548,7 +550,7 @@ impl Session {
                 };
                 if let Some(ex) = self.executive.as_mut() {
                     ex.set_rally_points(points);
-                    ex.announce(MavSeverity::MAV_SEVERITY_INFO, &text);
+                    ex.say(MavSeverity::MAV_SEVERITY_INFO, &text);
                 }
                 let skipped: Vec<String> = skipped.iter().map(ToString::to_string).collect();
                 self.emit(
@@ -563,7 +565,7 @@ impl Session {
                 tracing::warn!(error = %error, "cannot read the autopilot's rally list; the sites known so far still count");
                 if first_of_streak {
                     if let Some(ex) = self.executive.as_mut() {
-                        ex.announce(MavSeverity::MAV_SEVERITY_WARNING, "rally list unreadable");
+                        ex.say(MavSeverity::MAV_SEVERITY_WARNING, "rally list unreadable");
                     }
                 }
                 let kept = self.rally.as_ref().map_or(0, |r| r.points().len());
@@ -655,9 +657,7 @@ impl Session {
                 if let Some(im) = self.intervals.as_mut() {
                     im.restart(now);
                 }
-                if let Some(cancel) = self.rally.as_mut().and_then(|r| r.refresh_now(now)) {
-                    self.outbox.push(self.encoder.encode(&cancel));
-                }
+                self.refresh_rally(now);
                 self.emit(
                     "vehicle_rebooted",
                     json!({ "from_t_s": from_t_s, "to_t_s": to_t_s }),
@@ -665,11 +665,8 @@ impl Session {
                 // Whatever was being flown is over: the autopilot starts in
                 // its own mode with none of our targets. Stop (no mode to
                 // restore on a fresh autopilot) and watch for a new failure.
-                if let Some(ex) = self.executive.as_mut() {
-                    use crate::executive::Stage;
-                    if matches!(ex.stage(), Stage::Planning | Stage::Gliding) {
-                        ex.hand_back(crate::executive::HandBack::AutopilotRebooted, false);
-                    }
+                if let Some(ex) = self.executive.as_mut().filter(|ex| ex.in_glide()) {
+                    ex.hand_back(crate::executive::HandBack::AutopilotRebooted, false);
                 }
                 self.collect_executive(now);
                 if let Some(ap) = self.peer.autopilot() {
@@ -731,7 +728,7 @@ impl Session {
             "state": self.state().map(VehicleState::to_json),
             "engine": self.audit.as_ref().map(Audit::health),
             "executive": self.executive.as_ref().map(Executive::status),
-            "rally": self.rally.as_ref().map(|r| json!({ "points": r.points().len(), "stats": r.stats })),
+            "rally": self.rally.as_ref().map(|r| json!({ "points": r.points().len(), "stats": r.stats() })),
         })
     }
 

@@ -158,12 +158,10 @@ impl FieldRefused {
 
 /// A rally point made a landing field: the usable surface, centred on the
 /// point, at the ground's elevation.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct RallyField {
-    pub name: String,
     pub point: RallyPoint,
     /// The field's centre on the ground (`alt_m`: its elevation, AMSL).
-    #[serde(skip)]
     pub centre: Geodetic,
     /// The usable surface (the field less the margin), m.
     pub length_m: f64,
@@ -202,7 +200,6 @@ impl RallyField {
             });
         }
         Ok(Self {
-            name,
             point: *point,
             centre: Geodetic::from_deg(point.lat_deg, point.lon_deg, elevation_m),
             length_m: p.rally_field_length_m - 2.0 * p.rally_surface_margin_m,
@@ -224,7 +221,7 @@ impl RallyField {
         let centre_ne = Vector2::new(c.north_m, c.east_m);
         let heading_rad = landing_heading_rad(wind_ne_mps, centre_ne - aircraft_ne_m);
         Candidate::both_ways_on_field(
-            &self.name,
+            &self.point.name(),
             centre_ne,
             c.height_m,
             heading_rad,
@@ -279,7 +276,8 @@ pub struct RallySync {
     points: Option<Vec<RallyPoint>>,
     /// The last download failed (a failure is reported once a streak).
     failing: bool,
-    pub stats: SyncStats,
+    /// Downloads, failures, changes ([`RallySync::stats`] adds the re-sends).
+    stats: SyncStats,
 }
 
 /// Downloads over the daemon's life.
@@ -335,6 +333,13 @@ impl RallySync {
         self.points.as_deref().unwrap_or(&[])
     }
 
+    pub fn stats(&self) -> SyncStats {
+        SyncStats {
+            resent: self.download.resent,
+            ..self.stats
+        }
+    }
+
     /// Download again now (the autopilot rebooted or came back: its list
     /// may have changed); returns the cancel of a download under way.
     pub fn refresh_now(&mut self, now: Instant) -> Option<MavMessage> {
@@ -353,7 +358,6 @@ impl RallySync {
             return (vec![self.download.start(now)], None);
         }
         let (out, outcome) = self.download.poll(now);
-        self.stats.resent = self.download.resent;
         (out, outcome.and_then(|o| self.finish(o, now)))
     }
 
@@ -634,10 +638,10 @@ mod tests {
             );
             // Not due before the refresh period.
             assert!(serve(&mut sync, &list, t0 + Duration::from_secs(10)).is_none());
-            assert_eq!(sync.stats.downloads, 1);
+            assert_eq!(sync.stats().downloads, 1);
             // Due, unchanged: downloaded, nothing to say.
             assert!(serve(&mut sync, &list, t0 + Duration::from_secs(31)).is_none());
-            assert_eq!(sync.stats.downloads, 2);
+            assert_eq!(sync.stats().downloads, 2);
             // Changed on the autopilot: said.
             let changed = vec![list[0].clone()];
             let e = serve(&mut sync, &changed, t0 + Duration::from_secs(62));

@@ -50,6 +50,29 @@ fn path_str(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
+/// `masc sites` over the real excerpt and its airports, around `near`
+/// within `radius_km`, written to the scratch file `name`: the run, the
+/// file, and the sites it loads as.
+fn real_sites(near: &str, radius_km: &str, name: &str) -> (Output, PathBuf, SiteSet) {
+    let out = scratch(name);
+    let o = masc(&sites_args(
+        path_str(&data("runways.csv")),
+        &[
+            "--airports",
+            path_str(&data("airports.csv")),
+            "--near",
+            near,
+            "--radius-km",
+            radius_km,
+            "--out",
+            path_str(&out),
+        ],
+    ));
+    assert!(o.status.success(), "{}", stderr(&o));
+    let set = SiteSet::load(&out).unwrap();
+    (o, out, set)
+}
+
 /// Meridian and prime-vertical radii of curvature at a latitude, m.
 fn radii_m(lat_deg: f64) -> (f64, f64) {
     let s2 = lat_deg.to_radians().sin().powi(2);
@@ -164,22 +187,7 @@ fn threshold(site: &masc::params::Site) -> (f64, f64, f64) {
 #[test]
 fn every_runway_end_of_the_real_excerpt_matches_the_source() {
     // Given the real excerpt, its airports and an area covering the Earth.
-    let out = scratch("world.toml");
-    let o = masc(&sites_args(
-        path_str(&data("runways.csv")),
-        &[
-            "--airports",
-            path_str(&data("airports.csv")),
-            "--near",
-            "0,0",
-            "--radius-km",
-            "20100",
-            "--out",
-            path_str(&out),
-        ],
-    ));
-    assert!(o.status.success(), "{}", stderr(&o));
-    let set = SiteSet::load(&out).unwrap();
+    let (o, out, set) = real_sites("0,0", "20100", "world.toml");
     // 00CA has no end elevations: airports.csv line 2 gives 3038 ft.
     let expected = expected_ends(&[("00CA", 3038.0)]);
     assert_eq!(expected.len(), 28);
@@ -254,22 +262,7 @@ fn every_runway_end_of_the_real_excerpt_matches_the_source() {
 #[test]
 fn missing_headings_are_the_bearings_between_the_two_ends() {
     // Given 01C 09/27 (no headings) and 00CA 22 (no he heading).
-    let out = scratch("headings.toml");
-    let o = masc(&sites_args(
-        path_str(&data("runways.csv")),
-        &[
-            "--airports",
-            path_str(&data("airports.csv")),
-            "--near",
-            "40,-100",
-            "--radius-km",
-            "3000",
-            "--out",
-            path_str(&out),
-        ],
-    ));
-    assert!(o.status.success(), "{}", stderr(&o));
-    let set = SiteSet::load(&out).unwrap();
+    let (_, out, set) = real_sites("40,-100", "3000", "headings.toml");
     let heading = |name: &str| {
         set.sites
             .iter()
@@ -301,22 +294,7 @@ fn missing_headings_are_the_bearings_between_the_two_ends() {
 #[test]
 fn the_area_keeps_the_ends_within_the_radius() {
     // Given the New York area of the paper's scenarios.
-    let out = scratch("nyc.toml");
-    let o = masc(&sites_args(
-        path_str(&data("runways.csv")),
-        &[
-            "--airports",
-            path_str(&data("airports.csv")),
-            "--near",
-            "40.70,-74.00",
-            "--radius-km",
-            "40",
-            "--out",
-            path_str(&out),
-        ],
-    ));
-    assert!(o.status.success(), "{}", stderr(&o));
-    let set = SiteSet::load(&out).unwrap();
+    let (o, _, set) = real_sites("40.70,-74.00", "40", "nyc.toml");
     // Then the 20 ends of KEWR, KJFK, KLGA and KLDJ are kept, nothing else.
     assert_eq!(set.sites.len(), 20);
     let airports: BTreeSet<&str> = set
@@ -566,22 +544,7 @@ fn unreadable_files_and_bad_options_are_clear_errors() {
 #[test]
 fn the_written_file_works_in_masc_plan() {
     // Given the New York sites written by `masc sites`.
-    let sites = scratch("plan-sites.toml");
-    let o = masc(&sites_args(
-        path_str(&data("runways.csv")),
-        &[
-            "--airports",
-            path_str(&data("airports.csv")),
-            "--near",
-            "40.70,-74.00",
-            "--radius-km",
-            "40",
-            "--out",
-            path_str(&sites),
-        ],
-    ));
-    assert!(o.status.success(), "{}", stderr(&o));
-    let set = SiteSet::load(&sites).unwrap();
+    let (_, sites, set) = real_sites("40.70,-74.00", "40", "plan-sites.toml");
     // And a scenario about the paper's origin whose sites are that file's
     // [[site]] tables: engine out at 2500 m over the East River, 4 km
     // south-west of LaGuardia.

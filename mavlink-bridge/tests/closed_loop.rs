@@ -82,6 +82,19 @@ fn targets(r: &LoopRun) -> Vec<(f64, f64, f64, u8, f32, u8, u8)> {
         .collect()
 }
 
+/// The STATUSTEXTs the daemon sent: (time, severity, text).
+fn statustexts(r: &LoopRun) -> Vec<(f64, MavSeverity, String)> {
+    r.sent
+        .iter()
+        .filter_map(|(t, m)| match m {
+            MavMessage::STATUSTEXT(s) => {
+                Some((*t, s.severity, s.text.to_str().unwrap_or("?").to_string()))
+            }
+            _ => None,
+        })
+        .collect()
+}
+
 /// Times of DO_SET_MODE commands and their param2.
 fn mode_commands(r: &LoopRun) -> Vec<(f64, f32)> {
     r.sent
@@ -377,16 +390,7 @@ fn the_ground_station_hears_statustext_and_named_values() {
         FaceKind::ArduPlane,
         &[],
     );
-    let texts: Vec<(f64, MavSeverity, String)> = r
-        .sent
-        .iter()
-        .filter_map(|(t, m)| match m {
-            MavMessage::STATUSTEXT(s) => {
-                Some((*t, s.severity, s.text.to_str().unwrap_or("?").to_string()))
-            }
-            _ => None,
-        })
-        .collect();
+    let texts = statustexts(&r);
     println!("{texts:#?}");
     assert!(texts
         .iter()
@@ -690,14 +694,7 @@ fn with_no_sites_file_the_daemon_lands_on_a_rally_field_into_the_wind_on_both_fa
             assert!((e - ground_m).abs() < 0.6, "{scenario}: {e} vs {ground_m}");
         }
         // STATUSTEXT to the ground station.
-        let said: Vec<String> = r
-            .sent
-            .iter()
-            .filter_map(|(_, m)| match m {
-                MavMessage::STATUSTEXT(t) => Some(t.text.to_str().unwrap_or("").to_string()),
-                _ => None,
-            })
-            .collect();
+        let said: Vec<String> = statustexts(&r).into_iter().map(|(_, _, t)| t).collect();
         let loaded_text = format!("MASC: {} rally fields loaded", s.rally.len());
         assert!(said.contains(&loaded_text), "{loaded_text} in {said:?}");
         assert_eq!(loaded.detail["usable"], s.rally.len());

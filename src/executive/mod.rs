@@ -300,6 +300,11 @@ impl Executive {
         self.stage
     }
 
+    /// Planning or flying a glide (a failure being handled).
+    pub fn in_glide(&self) -> bool {
+        matches!(self.stage, Stage::Planning | Stage::Gliding)
+    }
+
     pub fn phase(&self) -> Option<Phase> {
         self.glide.as_ref().map(LiveGlide::phase)
     }
@@ -365,14 +370,10 @@ impl Executive {
         self.notes.push((kind, v));
     }
 
-    fn say(&mut self, severity: MavSeverity, text: &str) {
+    /// A STATUSTEXT for the ground station ("MASC: " and `text`), paced
+    /// with every other (the daemon's edge says the rally list loaded).
+    pub fn say(&mut self, severity: MavSeverity, text: &str) {
         self.ground.say(severity, text);
-    }
-
-    /// A STATUSTEXT for the ground station from the daemon's edge (the
-    /// rally list loaded), paced with the executive's own.
-    pub fn announce(&mut self, severity: MavSeverity, text: &str) {
-        self.say(severity, text);
     }
 
     fn queue_plan(
@@ -406,7 +407,7 @@ impl Executive {
             Health::Failed if self.stage == Stage::Monitoring => self.start_planning(state),
             Health::Recovered => match self.on_recovery {
                 RecoveryAction::HandBack => {
-                    if matches!(self.stage, Stage::Planning | Stage::Gliding) {
+                    if self.in_glide() {
                         self.hand_back(HandBack::EngineRecovered, true);
                     }
                     self.reset_to_monitoring();
@@ -1004,23 +1005,23 @@ impl Executive {
         }
         let wind = self.wind_ne_mps(state);
         self.vertical_air.update(&s, &ctx.setup.glider);
-        let vertical_air_mps = self.vertical_air.mps();
         let Some(glide) = self.glide.as_mut() else {
             return;
         };
-        // What the estimate cannot tell from the gusts is not relied on:
-        // only sinking beyond the air's roughness (its 1 s airspeed change,
-        // `roughness`) counts.
-        let band_mps = self.roughness.sigma_mps().unwrap_or(0.0);
-        glide.set_sinking_air(
-            self.params.guidance.measured_sink_frac
-                * (-vertical_air_mps.unwrap_or(0.0) - band_mps).max(0.0),
-        );
         if glide.last().is_some()
             && glide.since_last_step_s(t_s) < STEP_PERIOD_TOLERANCE * self.setpoint_period_s
         {
             return;
         }
+        // What the estimate cannot tell from the gusts is not relied on:
+        // only sinking beyond the air's roughness (its 1 s airspeed change,
+        // `roughness`) counts.
+        let vertical_air_mps = self.vertical_air.mps();
+        let band_mps = self.roughness.sigma_mps().unwrap_or(0.0);
+        glide.set_sinking_air(
+            self.params.guidance.measured_sink_frac
+                * (-vertical_air_mps.unwrap_or(0.0) - band_mps).max(0.0),
+        );
         let Some(step) = glide.step(&ctx.setup, &s, wind) else {
             return;
         };

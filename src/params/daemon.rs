@@ -840,25 +840,19 @@ impl DaemonParams {
             200.0,
         );
         // The usable surface must remain a field a landing fits on.
-        if r.rally_field_width_m - 2.0 * r.rally_surface_margin_m < 5.0 {
-            c.invalid(
-                "sites.rally_surface_margin_m",
-                r.rally_surface_margin_m,
-                format!(
-                    "leaves less than 5 m of the {} m field width (sites.rally_field_width_m)",
-                    r.rally_field_width_m
-                ),
-            );
-        }
-        if r.rally_field_length_m - 2.0 * r.rally_surface_margin_m < 40.0 {
-            c.invalid(
-                "sites.rally_surface_margin_m",
-                r.rally_surface_margin_m,
-                format!(
-                    "leaves less than 40 m of the {} m field length (sites.rally_field_length_m)",
-                    r.rally_field_length_m
-                ),
-            );
+        for (key, size_m, least_m) in [
+            ("width", r.rally_field_width_m, 5.0),
+            ("length", r.rally_field_length_m, 40.0),
+        ] {
+            if size_m - 2.0 * r.rally_surface_margin_m < least_m {
+                c.invalid(
+                    "sites.rally_surface_margin_m",
+                    r.rally_surface_margin_m,
+                    format!(
+                        "leaves less than {least_m} m of the {size_m} m field {key} (sites.rally_field_{key}_m)"
+                    ),
+                );
+            }
         }
         c.range(
             "sites.rally_max_from_home_m",
