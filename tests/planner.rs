@@ -461,10 +461,11 @@ fn a_touchdown_beyond_the_usable_part_of_the_runway_is_not_a_landing() {
 }
 
 #[test]
-fn the_downwind_trim_puts_the_touchdown_at_the_aimed_point() {
+fn the_downwind_trim_brings_the_final_in_on_its_path_with_its_margin() {
     // Given trial 1's start and site, and a pattern placed in calm air but
     // flown in a 7 m/s wind along the runway or against it (the estimate of
-    // the moment was wrong when the slopes were computed),
+    // the moment was wrong when the slopes were computed: the final begins
+    // high in the tailwind, low in the headwind),
     let sc = scenario("paper-t1-trial1.toml");
     let (with_s_turns, _) = setup_for(&sc);
     let start = masc::sim::state_at_failure(&sc, &masc::model::weather::WindField::calm());
@@ -477,37 +478,47 @@ fn the_downwind_trim_puts_the_touchdown_at_the_aimed_point() {
     let mut without = with_s_turns.clone();
     without.guidance.s_turn_max_rad = 0.0;
     for (setup, s_turns) in [(&with_s_turns, true), (&without, false)] {
-        for wind in [along_wind, [-along_wind[0], -along_wind[1]]] {
+        for (wind, tail) in [
+            (along_wind, true),
+            ([-along_wind[0], -along_wind[1]], false),
+        ] {
             let placed = masc::planner::Pattern::fresh(setup, &start, runway, [0.0, 0.0]);
             let untrimmed = fly_whole_in(setup, &start, placed.clone(), wind, 1800.0);
             // when the planner trims the downwind leg from its fast-time flight,
             let (trimmed_pattern, trimmed) =
                 masc::planner::trimmed_flight(setup, &start, placed, wind);
             let miss = |f: &masc::planner::Flight| f.touchdown.unwrap().along_m - target_m;
+            let excess = |f: &masc::planner::Flight| f.final_entry_excess_m.unwrap();
+            let trim = trimmed_pattern.guidance.downwind_trim_m();
             println!(
-                "S-turns {s_turns}, wind {wind:.1?}: untrimmed {:+.0} m, trimmed {:+.0} m (trim {:+.0} m)",
+                "S-turns {s_turns}, wind {wind:.1?}: final begins {:+.0} m → {:+.0} m off its path, touchdown {:+.0} m → {:+.0} m from the aimed point (trim {trim:+.0} m)",
+                excess(&untrimmed),
+                excess(&trimmed),
                 miss(&untrimmed),
                 miss(&trimmed),
-                trimmed_pattern.guidance.downwind_trim_m()
             );
-            if miss(&untrimmed).abs() < 60.0 {
-                // then where the final's own energy management already
-                // brought the touchdown to the aimed point (its S-turns and
-                // speed, on the path of the wind of the moment), the trim
-                // keeps it there;
-                assert!(miss(&trimmed).abs() < 60.0);
-                continue;
-            }
-            if miss(&untrimmed) > 0.0 {
-                // else a long touchdown comes to the aimed point by the
-                // trim (the surplus is flown off on a longer downwind leg),
+            if s_turns {
+                // then with S-turns the final begins on its path, the
+                // margin on board: the leg is longer where it would begin
+                // high, shorter where it would begin low (turned in early),
+                assert!(excess(&untrimmed).abs() > 20.0, "a case that needs a trim");
+                assert!(excess(&trimmed).abs() < 5.0);
+                assert_eq!(trim > 0.0, tail);
+                // and the S-turns fly the margin off: a touchdown in the
+                // runway's first half;
+                let along = trimmed.touchdown.unwrap().along_m;
+                assert!(
+                    (0.0..=0.5 * runway.length_m).contains(&along),
+                    "{along:.0} m"
+                );
+            } else if miss(&untrimmed) > 0.0 {
+                // without them a long touchdown comes to the aimed point by
+                // the trim (the surplus is flown off on a longer downwind leg),
                 assert!(miss(&trimmed).abs() < 60.0);
             } else {
                 // and a short one is not hidden by cutting the pattern
-                // shorter: the planner reports it (a wind that keeps
-                // changing would eat the corner cut; closed_loop's
-                // wind-turns test crashed so).
-                assert_eq!(trimmed_pattern.guidance.downwind_trim_m(), 0.0);
+                // shorter: the planner reports it.
+                assert_eq!(trim, 0.0);
                 assert_eq!(miss(&trimmed), miss(&untrimmed));
             }
         }
@@ -754,4 +765,44 @@ fn a_straight_in_with_surplus_is_flown_as_one_with_s_turns_and_lands_in_the_firs
     let e0 = along(&straight);
     println!("without: {:?} ({:?})", e0.flight.phases, e0.reason);
     assert!(!e0.feasible);
+}
+
+#[test]
+fn in_still_air_the_margin_carried_past_the_s_turns_lands_at_the_target_not_beyond() {
+    // Given the paper's trials, each planned in still air from its failure,
+    // with the final's rough-air margin (S-turns fly it off, but not on the
+    // short final after them: nothing does, and it is carried to the ground),
+    for name in [
+        "paper-t1-trial1.toml",
+        "paper-t1-trial2.toml",
+        "paper-t1-trial3.toml",
+    ] {
+        let sc = scenario(name);
+        let (setup, _) = setup_for(&sc);
+        let start = masc::sim::state_at_failure(&sc, &masc::model::weather::WindField::calm());
+        let runway = masc::sim::candidates(&sc)[0].runway;
+        let placed = masc::planner::Pattern::fresh(&setup, &start, runway, [0.0, 0.0]);
+        let geometry = placed.guidance.geometry;
+        // when the planner flies the pattern, trimmed,
+        let (_, flight) = masc::planner::trimmed_flight(&setup, &start, placed, [0.0, 0.0]);
+        let target_m = setup.guidance.touchdown_frac * runway.length_m;
+        let along = flight.touchdown.expect("lands").along_m;
+        let (aim_m, _) = runway.along_cross(geometry.aim_ne_m);
+        println!(
+            "{name}: aim {aim_m:.0} m, target {target_m:.0} m, touchdown {along:.0} m; short final {:.0} m",
+            geometry.short_final_m
+        );
+        // then the aim point lies short of the target by the flare's float
+        // and the margin carried, and the touchdown comes between the aim
+        // point and the target (within 60 m: the float is a model's), not
+        // a margin's worth beyond it (the S-turns' last return to the
+        // centreline flies off part of what was to be carried: trial 2
+        // touches down 140 m short of the target, 90 m past the aim point).
+        let carried_m = geometry.short_final_margin_frac * geometry.short_final_m;
+        assert!(aim_m < target_m - carried_m, "{aim_m:.0} m");
+        assert!(
+            (aim_m..=target_m + 60.0).contains(&along),
+            "{along:.0} m against {aim_m:.0}–{target_m:.0} m"
+        );
+    }
 }

@@ -216,11 +216,6 @@ impl LandingGeometry {
         let tau = glider.flare_height_m / (sink_low - sink_td).max(0.3);
         let t_flare = tau * (1.0 + glider.flare_height_m / (tau * sink_td)).ln();
         let float_m = (vg_final * t_flare - glider.flare_height_m / glide_slope).max(0.0);
-        let target_along = cfg.touchdown_frac * runway.length_m;
-        let aim_along = (target_along - float_m).clamp(0.0, runway.length_m);
-        let aim = runway.threshold_ne_m + aim_along * runway.dir();
-
-        let final_length_m = cfg.final_length_turn_radii * radius;
         // With S-turns, the plan's margin is carried down to where they stop.
         let (short_final_m, short_margin) = if cfg.s_turn_max_rad > 0.0 {
             (
@@ -230,6 +225,18 @@ impl LandingGeometry {
         } else {
             (0.0, margin)
         };
+        // ... and from there on nothing flies it off in still air (speed
+        // alone steepens the glide little, and what it adds floats in the
+        // flare): the short final's margin is carried to the ground, where
+        // it covers its own share of the short final again. Aim short by it,
+        // so that still air touches down at the target and sinking air on
+        // the short final eats the margin, not the runway.
+        let carried_m = short_margin * short_final_m;
+        let target_along = cfg.touchdown_frac * runway.length_m;
+        let aim_along = (target_along - float_m - carried_m).clamp(0.0, runway.length_m);
+        let aim = runway.threshold_ne_m + aim_along * runway.dir();
+
+        let final_length_m = cfg.final_length_turn_radii * radius;
         let short_final_slope = glide_slope * (1.0 + short_margin);
         let approach_start = aim - final_length_m * runway.dir();
         // Leave the circle on the tangent that joins the final: the centre is
@@ -426,10 +433,11 @@ pub struct Guidance {
     /// Energy surplus at the first loiter entry or direct approach, m.
     margin_m: Option<f64>,
     /// Added to the downwind leg the surplus asks for (m, may be negative;
-    /// the leg never goes below zero). The planner sets it from where its
-    /// fast-time flight of this very pattern touches down, so the touchdown
-    /// comes at the aimed fraction of the runway although the slopes were
-    /// computed once, in the wind of the moment (two-way adaptation).
+    /// the leg never goes below zero). The planner sets it from the height
+    /// its fast-time flight of this very pattern begins the final at, so the
+    /// final begins on its planned path, margin on board, although the
+    /// slopes were computed once, in the wind of the moment (two-way
+    /// adaptation; `planner::trimmed_flight`).
     downwind_trim_m: f64,
     /// Where the downwind leg began: (distance along it, energy height), m.
     /// The leg's length then follows the height actually lost on it (see
@@ -441,6 +449,11 @@ pub struct Guidance {
     /// taken to last the rest of the pattern: 0 in the planner's fast-time
     /// flights, which fly still air (and their own samples).
     sinking_air_mps: f64,
+    /// Energy height above the final's planned path where the base turn
+    /// ended and the final began, m (`None` before, or when the final was
+    /// not flown from a base turn): what the planner's downwind trim aims
+    /// at zero.
+    final_entry_excess_m: Option<f64>,
 }
 
 /// The downwind leg never grows past its planned length by more than this,
@@ -524,7 +537,19 @@ impl Guidance {
             downwind_entry: None,
             weave_sign: 1.0,
             sinking_air_mps: 0.0,
+            final_entry_excess_m: None,
         }
+    }
+
+    /// Energy height above the final's path (the one its S-turns and speed
+    /// hold: the still-air glide of the moment with the rough-air margins)
+    /// when the final began at the end of
+    /// the base turn, m; `None` before that, or for a final not flown from
+    /// a base turn. The planner trims the downwind leg to bring it to zero:
+    /// the margin is then on board where the final begins, for its S-turns
+    /// to fly off if the air does not take it.
+    pub fn final_entry_excess_m(&self) -> Option<f64> {
+        self.final_entry_excess_m
     }
 
     /// The downwind leg's length now: the planned one (with the trim), less
@@ -674,7 +699,7 @@ impl Guidance {
         if !aligned || self.cfg.s_turn_max_rad <= 0.0 {
             return None;
         }
-        let weave_m = (to_go - S_TURN_STOP_TURN_RADII * g.loiter_radius_m).max(0.0);
+        let weave_m = (to_go - g.short_final_m).max(0.0);
         let capacity_m = S_TURN_CAPACITY_FRAC * weave_m * g.final_slope;
         (surplus_m <= capacity_m).then(|| g.aim_ne_m + along * g.runway_dir)
     }
@@ -687,10 +712,7 @@ impl Guidance {
     fn s_turn_course(&mut self, p: Vector2<f64>, high_m: f64, to_go_m: f64) -> Option<f64> {
         let g = &self.geometry;
         let max = self.cfg.s_turn_max_rad;
-        if max <= 0.0
-            || high_m <= S_TURN_START_M
-            || to_go_m <= S_TURN_STOP_TURN_RADII * g.loiter_radius_m
-        {
+        if max <= 0.0 || high_m <= S_TURN_START_M || to_go_m <= g.short_final_m {
             return None;
         }
         let cross = (p - g.aim_ne_m).dot(&g.runway_right);
@@ -807,6 +829,18 @@ impl Guidance {
             }
         }
 
+        // The final's path height above the origin `to_go` before the aim
+        // point, at the still-air glide slope of the moment (this wind) and
+        // in the air it is sinking in (`set_sinking_air`), with the planned
+        // margins.
+        let sinking_air_mps = self.sinking_air_mps;
+        let final_path_now = |to_go: f64| {
+            let (vg, _) = ground_speed_along(dir, v_tas, wind);
+            let slope =
+                (glider.sink_eas_mps(glider.best_glide_mps, 0.0) * k_tas + sinking_air_mps) / vg;
+            g.runway.height_m + g.final_path_height_now_m(to_go, slope)
+        };
+
         // Legs of the approach.
         let mut downwind_now_m = 0.0;
         if self.phase >= Phase::Approach {
@@ -844,6 +878,8 @@ impl Guidance {
                         self.leg = Leg::Final {
                             start_ne_m: final_start_ne_m,
                         };
+                        let to_go = (g.aim_ne_m - p).dot(&dir).max(0.0);
+                        self.final_entry_excess_m = Some(h_energy - final_path_now(to_go));
                     }
                 }
                 Leg::Intercept { from_ne_m } => {
@@ -933,15 +969,7 @@ impl Guidance {
                     let to_go = to_aim_along.max(0.0);
                     // Above the glide path fly faster (a steeper glide); below it,
                     // best glide is all there is.
-                    // ... and in the air it is sinking in (`set_sinking_air`).
-                    let glide_slope_now = {
-                        let (vg, _) = ground_speed_along(dir, v_tas, wind);
-                        (glider.sink_eas_mps(glider.best_glide_mps, 0.0) * k_tas
-                            + self.sinking_air_mps)
-                            / vg
-                    };
-                    let high_m =
-                        h - (g.runway.height_m + g.final_path_height_now_m(to_go, glide_slope_now));
+                    let high_m = h - final_path_now(to_go);
                     let v = if self.phase == Phase::Flare {
                         glider.touchdown_airspeed_mps
                     } else {

@@ -31,11 +31,12 @@ const COARSE_ABOVE_AGL_M: f64 = 60.0;
 /// step on the paper's scenarios).
 pub const SAMPLE_STEP_FACTOR: f64 = 2.5;
 
-/// A fast-time touchdown within this of the aimed point along the runway
-/// needs no downwind trim, m.
-const TRIM_TOLERANCE_M: f64 = 15.0;
+/// A fast-time final that begins within this of its planned path (energy
+/// height) needs no downwind trim, m.
+const TRIM_TOLERANCE_M: f64 = 3.0;
 
-/// Largest downwind trim, m: beyond this the surplus is a lap's business.
+/// Largest downwind trim either way, m: beyond this the surplus is a lap's
+/// business.
 const TRIM_MAX_M: f64 = 3000.0;
 
 /// One point of a flown or predicted track.
@@ -75,6 +76,9 @@ pub struct Flight {
     pub geometry: LandingGeometry,
     /// Height surplus at loiter entry (or direct approach), m.
     pub margin_m: Option<f64>,
+    /// Energy height above the final's planned path where the final began
+    /// after the base turn, m ([`Guidance::final_entry_excess_m`]).
+    pub final_entry_excess_m: Option<f64>,
     /// After the start, above 10 m over the runway.
     pub min_airspeed_mps: f64,
     pub max_bank_rad: f64,
@@ -234,6 +238,7 @@ impl FastTime {
             touchdown: None,
             geometry: guidance.geometry,
             margin_m: None,
+            final_entry_excess_m: None,
             min_airspeed_mps: f64::INFINITY,
             max_bank_rad: 0.0,
             max_pitch_sp_rad: f64::NEG_INFINITY,
@@ -386,6 +391,7 @@ impl FastTime {
             .track
             .push(point(&self.s, self.guidance.phase()));
         self.flight.margin_m = self.guidance.margin_m();
+        self.flight.final_entry_excess_m = self.guidance.final_entry_excess_m();
         self.flight.end_t_s = self.s.t_s;
         self.flight
     }
@@ -747,17 +753,25 @@ fn fly_steady_pattern(
     fast.finish()
 }
 
-/// Flies `pattern` in the steady `wind`, and where the touchdown misses the
-/// aimed point (`guidance.touchdown_frac` of the runway) while the downwind
-/// leg can still change, once more with the downwind trim corrected by the
-/// miss: the better of the two flights and its pattern.
+/// Flies `pattern` in the steady `wind`, and where the final begins off its
+/// planned path while the downwind leg can still change, once more with the
+/// downwind trim corrected by that excess: the better of the two flights and
+/// its pattern.
 ///
 /// The surplus at U' is flown off with slopes computed once, when the
 /// pattern was placed; what the fast-time flight of the whole remaining
-/// pattern says is better. A leg longer by d moves the touchdown back by
-/// d·(final + downwind slope)/final slope, whence the gain; a secant step
-/// follows. The trim only lengthens the leg: a short touchdown is reported,
-/// not hidden by cutting the pattern (a wind still changing would eat it).
+/// pattern says is better. What the trim aims at is the energy where the
+/// final begins, on the final's planned path with its rough-air margin, not
+/// the touchdown point: on the final the S-turns hold the aircraft on that
+/// path, so a longer leg moves the touchdown hardly at all and only spends
+/// the margin. Aimed at the touchdown, the trim had grown to 250–300 m and
+/// brought the final in on the still-air glide, with none of its margin
+/// (JSBSim seed 51: 14 of the 20 failed landings inside the envelope began
+/// the final at or below the still-air glide, and landed short). A leg longer
+/// by d brings the final in lower by d·(final + downwind slope), whence the
+/// gain; a secant step follows. The trim may shorten the leg too (never
+/// below none): a pattern that would arrive low turns in early. With the
+/// S-turns turned off the touchdown is aimed at, as before.
 pub fn trimmed_flight(
     setup: &Setup,
     start: &GliderState,
@@ -786,35 +800,47 @@ pub fn trimmed_flight(
         steady(&mut f, None);
         (p, f.finish())
     };
-    let target_m = setup.guidance.touchdown_frac * first.geometry.runway.length_m;
-    let miss = |f: &Flight| f.touchdown.map(|t| t.along_m - target_m);
+    let g = &first.geometry;
+    // Without S-turns nothing on the final flies a surplus off: there the
+    // touchdown's miss is what the leg must correct (as height on the
+    // final's slope), and a short one is not hidden by cutting the leg.
+    let s_turns = setup.guidance.s_turn_max_rad > 0.0;
+    let target_m = setup.guidance.touchdown_frac * g.runway.length_m;
+    let final_slope = g.final_slope;
+    let excess = |f: &Flight| {
+        if s_turns {
+            f.final_entry_excess_m
+        } else {
+            f.touchdown.map(|t| (t.along_m - target_m) * final_slope)
+        }
+    };
+    let trim_min_m = if s_turns { -TRIM_MAX_M } else { 0.0 };
     let trim_0 = pattern.guidance.downwind_trim_m();
-    let Some(miss_0) = miss(&first) else {
+    let Some(excess_0) = excess(&first) else {
         return (pattern, first);
     };
-    let g = &first.geometry;
-    let gain = g.final_slope / (g.final_slope + g.downwind_slope).max(1e-6);
-    let trim_1 = (trim_0 + miss_0 * gain).clamp(0.0, TRIM_MAX_M);
-    // Within the tolerance, past the base turn, or a short touchdown with
-    // the leg already at its own length (the same trim: the same flight).
-    if miss_0.abs() <= TRIM_TOLERANCE_M || !pattern.guidance.trim_pending() || trim_1 == trim_0 {
+    let gain = 1.0 / (g.final_slope + g.downwind_slope).max(1e-6);
+    let trim_1 = (trim_0 + excess_0 * gain).clamp(trim_min_m, TRIM_MAX_M);
+    // Within the tolerance, past the base turn, or the same trim (the same
+    // flight).
+    if excess_0.abs() <= TRIM_TOLERANCE_M || !pattern.guidance.trim_pending() || trim_1 == trim_0 {
         return (pattern, first);
     }
     let second = fly_trimmed(trim_1);
-    let Some(miss_1) = miss(&second.1) else {
+    let Some(excess_1) = excess(&second.1) else {
         return (pattern, first);
     };
-    let best_miss_m = miss_1.abs().min(miss_0.abs());
-    // The gain is a small-angle estimate: one secant step between the two
-    // flights corrects what it got wrong (a test asks for the aimed point
-    // within 60 m in a wind 7 m/s off the one the pattern was placed in).
-    let slope = (miss_1 - miss_0) / (trim_1 - trim_0);
-    let third = (best_miss_m > TRIM_TOLERANCE_M && (trim_1 - trim_0).abs() > 1.0 && slope < -0.1)
-        .then(|| fly_trimmed((trim_1 - miss_1 / slope).clamp(0.0, TRIM_MAX_M)))
-        .filter(|t| miss(&t.1).is_some_and(|m| m.abs() < best_miss_m));
+    let best_m = excess_1.abs().min(excess_0.abs());
+    // The gain is a small-angle estimate (the base turn moves with the leg's
+    // end, and a leg cut to nothing cuts no more): one secant step between
+    // the two flights corrects what it got wrong.
+    let slope = (excess_1 - excess_0) / (trim_1 - trim_0);
+    let third = (best_m > TRIM_TOLERANCE_M && (trim_1 - trim_0).abs() > 1.0 && slope < -1e-3)
+        .then(|| fly_trimmed((trim_1 - excess_1 / slope).clamp(trim_min_m, TRIM_MAX_M)))
+        .filter(|t| excess(&t.1).is_some_and(|m| m.abs() < best_m));
     match third {
         Some(third) => third,
-        None if miss_1.abs() < miss_0.abs() => second,
+        None if excess_1.abs() < excess_0.abs() => second,
         None => (pattern, first),
     }
 }
