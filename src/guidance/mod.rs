@@ -449,10 +449,8 @@ pub struct Guidance {
     /// taken to last the rest of the pattern: 0 in the planner's fast-time
     /// flights, which fly still air (and their own samples).
     sinking_air_mps: f64,
-    /// Energy height above the final's planned path where the base turn
-    /// ended and the final began, m (`None` before, or when the final was
-    /// not flown from a base turn): what the planner's downwind trim aims
-    /// at zero.
+    /// Energy height above the final's path where the base turn ended and
+    /// the final began, m ([`Guidance::final_entry_excess_m`]).
     final_entry_excess_m: Option<f64>,
 }
 
@@ -543,11 +541,11 @@ impl Guidance {
 
     /// Energy height above the final's path (the one its S-turns and speed
     /// hold: the still-air glide of the moment with the rough-air margins)
-    /// when the final began at the end of
-    /// the base turn, m; `None` before that, or for a final not flown from
-    /// a base turn. The planner trims the downwind leg to bring it to zero:
-    /// the margin is then on board where the final begins, for its S-turns
-    /// to fly off if the air does not take it.
+    /// when the final began at the end of the base turn, m; `None` before
+    /// that, or for a final not flown from a base turn. The planner trims
+    /// the downwind leg to bring it to zero: the margin is then on board
+    /// where the final begins, for its S-turns to fly off if the air does
+    /// not take it.
     pub fn final_entry_excess_m(&self) -> Option<f64> {
         self.final_entry_excess_m
     }

@@ -76,8 +76,8 @@ pub struct Flight {
     pub geometry: LandingGeometry,
     /// Height surplus at loiter entry (or direct approach), m.
     pub margin_m: Option<f64>,
-    /// Energy height above the final's planned path where the final began
-    /// after the base turn, m ([`Guidance::final_entry_excess_m`]).
+    /// Energy height above the final's path where the final began after
+    /// the base turn, m ([`Guidance::final_entry_excess_m`]).
     pub final_entry_excess_m: Option<f64>,
     /// After the start, above 10 m over the runway.
     pub min_airspeed_mps: f64,
@@ -761,13 +761,13 @@ fn fly_steady_pattern(
 /// The surplus at U' is flown off with slopes computed once, when the
 /// pattern was placed; what the fast-time flight of the whole remaining
 /// pattern says is better. What the trim aims at is the energy where the
-/// final begins, on the final's planned path with its rough-air margin, not
+/// final begins, on the final's path with its rough-air margin, not
 /// the touchdown point: on the final the S-turns hold the aircraft on that
 /// path, so a longer leg moves the touchdown hardly at all and only spends
 /// the margin. Aimed at the touchdown, the trim had grown to 250–300 m and
 /// brought the final in on the still-air glide, with none of its margin
-/// (JSBSim seed 51: 14 of the 20 failed landings inside the envelope began
-/// the final at or below the still-air glide, and landed short). A leg longer
+/// (JSBSim seed 51: of the 20 failed landings inside the envelope, 14 were
+/// short, and 13 of them began the final below the still-air glide). A leg longer
 /// by d brings the final in lower by d·(final + downwind slope), whence the
 /// gain; a secant step follows. The trim may shorten the leg too (never
 /// below none): a pattern that would arrive low turns in early. With the
