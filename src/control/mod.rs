@@ -167,6 +167,11 @@ pub struct PathFollower {
     /// (step, filter gain) of the last step: fast time steps with two
     /// sizes, and an exp() per step showed in the planner's profile.
     airspeed_filt_gain: (f64, f64),
+    /// The pitch target of the last step before the flare, rad: the
+    /// flare's pitch loop starts from it (bumpless).
+    last_pitch_sp_rad: Option<f64>,
+    /// The pitch the flare's loop adds to, rad (`None` until the flare).
+    flare_base_pitch_rad: Option<f64>,
 }
 
 /// Time constant of the airspeed the pitch loop sees, s. A gust changes
@@ -202,6 +207,8 @@ impl PathFollower {
             last_course_err_rad: 0.0,
             airspeed_filt_mps: None,
             airspeed_filt_gain: (0.0, 0.0),
+            last_pitch_sp_rad: None,
+            flare_base_pitch_rad: None,
         }
     }
 
@@ -273,7 +280,13 @@ impl PathFollower {
                 .clamp(-FLARE_BANK_MAX_RAD, FLARE_BANK_MAX_RAD);
             self.speed.reset();
             let climb_err = g.climb_sp_mps.unwrap_or(climb_mps) - climb_mps;
-            let pitch = c.glide_pitch_rad + self.flare.update(climb_err, dt_s);
+            // From the attitude the approach ended with, not the glide's:
+            // an aircraft held 2° above it on short final was pitched
+            // nose down by that much as the flare began.
+            let base = *self
+                .flare_base_pitch_rad
+                .get_or_insert(self.last_pitch_sp_rad.unwrap_or(c.glide_pitch_rad));
+            let pitch = base + self.flare.update(climb_err, dt_s);
             let top =
                 flare_pitch_limit_rad(c, airspeed_mps).clamp(c.pitch_min_rad, c.pitch_max_rad);
             return AttitudeTarget {
@@ -314,10 +327,12 @@ impl PathFollower {
                 hi - c.glide_pitch_rad,
             );
         let finite_or = |x: f64, d: f64| if x.is_finite() { x } else { d };
+        let pitch_sp_rad =
+            finite_or(pitch, c.glide_pitch_rad).clamp(c.pitch_min_rad, c.pitch_max_rad);
+        self.last_pitch_sp_rad = Some(pitch_sp_rad);
         AttitudeTarget {
             roll_sp_rad: finite_or(roll, 0.0).clamp(-c.bank_max_rad, c.bank_max_rad),
-            pitch_sp_rad: finite_or(pitch, c.glide_pitch_rad)
-                .clamp(c.pitch_min_rad, c.pitch_max_rad),
+            pitch_sp_rad,
             airspeed_sp_mps: g.airspeed_sp_mps,
         }
     }
@@ -425,6 +440,38 @@ mod tests {
         // A profile without a hold-off keeps the flare pitch as the limit.
         cfg.holdoff_pitch_rad = cfg.flare_pitch_rad;
         assert!((flare_pitch_limit_rad(&cfg, 40.0) - cfg.flare_pitch_rad).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_flare_begins_from_the_attitude_the_approach_ended_with() {
+        // Given a follower that held the nose 2° above the glide pitch on
+        // short final (too fast: the speed loop raised it),
+        let mut f = follower();
+        let short_final = GuidanceOutput {
+            height_agl_m: 10.0,
+            airspeed_sp_mps: 30.0,
+            ..cruise(0.0)
+        };
+        let mut last = 0.0;
+        for _ in 0..200 {
+            last = f.update(&short_final, 0.0, 38.0, -2.5, 0.05).pitch_sp_rad;
+        }
+        assert!(last > f.cfg.glide_pitch_rad + 0.01, "the case: {last}");
+        // when the flare begins sinking as its law asks,
+        let flare = GuidanceOutput {
+            phase: Phase::Flare,
+            climb_sp_mps: Some(-2.5),
+            height_agl_m: 8.0,
+            ..short_final
+        };
+        let first = f.update(&flare, 0.0, 38.0, -2.5, 0.05).pitch_sp_rad;
+        // then the pitch target goes on from where it was, not back down to
+        // the glide pitch (the nose-down that began JSBSim's hard landings),
+        assert!((first - last).abs() < 1e-3, "{first} after {last}");
+        // and a new follower (no approach flown) starts from the glide pitch.
+        let mut fresh = follower();
+        let p = fresh.update(&flare, 0.0, 38.0, -2.5, 0.05).pitch_sp_rad;
+        assert!((p - fresh.cfg.glide_pitch_rad).abs() < 1e-3, "{p}");
     }
 
     fn cruise(course_sp_rad: f64) -> GuidanceOutput {

@@ -452,6 +452,9 @@ pub struct Guidance {
     /// Energy height above the final's path where the base turn ended and
     /// the final began, m ([`Guidance::final_entry_excess_m`]).
     final_entry_excess_m: Option<f64>,
+    /// The sink rate when the flare began, m/s (`None` before; the flare
+    /// law starts from it).
+    flare_entry_sink_mps: Option<f64>,
 }
 
 /// The downwind leg never grows past its planned length by more than this,
@@ -536,6 +539,7 @@ impl Guidance {
             weave_sign: 1.0,
             sinking_air_mps: 0.0,
             final_entry_excess_m: None,
+            flare_entry_sink_mps: None,
         }
     }
 
@@ -778,6 +782,7 @@ impl Guidance {
         // Transitions: forward only, each with its hysteresis band.
         if self.phase < Phase::Flare && agl <= glider.flare_height_m {
             self.phase = Phase::Flare;
+            self.flare_entry_sink_mps = s.climb_mps.is_finite().then_some(-s.climb_mps);
         }
         if self.phase == Phase::Cruise {
             // At the circle, or at the end of the cruise line (which a gust
@@ -1029,7 +1034,17 @@ impl Guidance {
             climb_sp_mps: (self.phase == Phase::Flare).then(|| {
                 let glide_sink = glider.sink_tas_mps(glider.best_glide_mps, 0.0, g.runway.height_m);
                 let sink_td = 0.5_f64.min(0.5 * glide_sink);
-                flare_climb_mps(agl, glider.flare_height_m, glide_sink, sink_td)
+                // The law starts from the sink the flare began with, when
+                // it is less than the glide's: started from the glide's,
+                // it asked an aircraft sinking 2.5 m/s (a path held, a
+                // gust) for 3.7, pitched it 5° nose down at 8 m, and the
+                // sink it then built did not come off before the ground
+                // (JSBSim, 2.7–2.8 m/s at contact). Not below half the
+                // glide's: a gust's reading is no reason for a steep flare.
+                let entry_sink = self
+                    .flare_entry_sink_mps
+                    .map_or(glide_sink, |v| v.clamp(0.5 * glide_sink, glide_sink));
+                flare_climb_mps(agl, glider.flare_height_m, entry_sink, sink_td)
             }),
             flags,
         }

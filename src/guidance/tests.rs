@@ -322,6 +322,40 @@ fn flare_below_the_flare_height_and_phases_never_go_back() {
 }
 
 #[test]
+fn the_flare_law_starts_from_the_sink_the_flare_began_with() {
+    let g = glider();
+    let glide_sink = g.sink_tas_mps(g.best_glide_mps, 0.0, runway().height_m);
+    let start = at(-2500.0, 0.0, 100.0 + 200.0, 0.0);
+    let geo = LandingGeometry::new(runway(), &start, [0.0, 0.0], &g, &cfg());
+    // The law's vertical speed at the flare height for an aircraft that
+    // reached it sinking at `sink_mps`.
+    let first_climb_sp = |sink_mps: f64| {
+        let mut gd = Guidance::new(geo, &start, cfg());
+        gd.update(&start, [0.0, 0.0], &g);
+        let mut s = at(-100.0, 0.0, 100.0 + g.flare_height_m - 0.01, 0.0);
+        s.climb_mps = -sink_mps;
+        let out = gd.update(&s, [0.0, 0.0], &g);
+        assert_eq!(out.phase, Phase::Flare);
+        -out.climb_sp_mps.expect("a flare law")
+    };
+    // Given an aircraft that held its path down to the flare sinking at
+    // 2.5 m/s (the glide sinks 3.7), when the flare begins, then the law
+    // asks for about the sink it has (no nose-down to reach the glide's);
+    assert!(glide_sink > 3.0, "{glide_sink}");
+    assert!(
+        (first_climb_sp(2.5) - 2.5).abs() < 0.05,
+        "{}",
+        first_climb_sp(2.5)
+    );
+    // sinking faster than the glide (a downdraft), the glide's, which the
+    // flare then reduces;
+    assert!((first_climb_sp(5.0) - glide_sink).abs() < 0.05);
+    // and a gust's momentary 0.5 m/s does not make a steep flare: half the
+    // glide's at least.
+    assert!((first_climb_sp(0.5) - 0.5 * glide_sink).abs() < 0.05);
+}
+
+#[test]
 fn degenerate_inputs_give_finite_outputs() {
     let g = glider();
     let start = at(0.0, 0.0, 500.0, 0.0);
