@@ -11,6 +11,9 @@ use serde::Serialize;
 use crate::guidance::{GuidanceOutput, Phase};
 use crate::units::wrap_pi;
 
+/// The course integrator learns only from errors below this, rad (10°): a
+/// steady offset on a straight leg, not a turn.
+pub const COURSE_INTEGRATE_BELOW_RAD: f64 = 10.0 * std::f64::consts::PI / 180.0;
 /// Largest bank in the flare, rad: enough to hold the centreline, small
 /// enough that a wing tip stays clear and the touchdown limit is met.
 pub const FLARE_BANK_MAX_RAD: f64 = 5.0 * std::f64::consts::PI / 180.0;
@@ -93,6 +96,16 @@ impl SaturatedPi {
     /// leaves the integrator as it was.
     pub fn update(&mut self, err: f64, dt_s: f64) -> f64 {
         self.update_within(err, dt_s, f64::NEG_INFINITY, f64::INFINITY)
+    }
+
+    /// The output for `err` with the integrator held as it is (a transient
+    /// the integrator must not learn from).
+    pub fn output_frozen(&mut self, err: f64) -> f64 {
+        if !err.is_finite() {
+            return 0.0;
+        }
+        let bound = self.pi_bound();
+        (self.kp * err + self.ki * self.integral).clamp(-bound, bound)
     }
 
     /// [`SaturatedPi::update`] with the output also kept within [`lo`, `hi`]
@@ -282,10 +295,15 @@ impl PathFollower {
             let climb_err = g.climb_sp_mps.unwrap_or(climb_mps) - climb_mps;
             // From the attitude the approach ended with, not the glide's:
             // an aircraft held 2° above it on short final was pitched
-            // nose down by that much as the flare began.
-            let base = *self
-                .flare_base_pitch_rad
-                .get_or_insert(self.last_pitch_sp_rad.unwrap_or(c.glide_pitch_rad));
+            // nose down by that much as the flare began. Never from below
+            // the glide's: a flare is no dive (PX4's SIH plane, down to
+            // −30° on its short final, 20° below its glide pitch, began its
+            // flare there and struck at 4 m/s).
+            let base = *self.flare_base_pitch_rad.get_or_insert(
+                self.last_pitch_sp_rad
+                    .unwrap_or(c.glide_pitch_rad)
+                    .max(c.glide_pitch_rad),
+            );
             let pitch = base + self.flare.update(climb_err, dt_s);
             let top =
                 flare_pitch_limit_rad(c, airspeed_mps).clamp(c.pitch_min_rad, c.pitch_max_rad);
@@ -299,7 +317,19 @@ impl PathFollower {
                 airspeed_sp_mps: g.airspeed_sp_mps,
             };
         }
-        let roll = g.bank_ff_rad + self.course.update(course_err, dt_s);
+        // The course integrator trims a steady offset on a straight leg; in
+        // a turn (a circle's feed-forward, an S-turn's reversal, the roll
+        // onto a new leg) the error is the turn's, and integrated there it
+        // came out onto the final as several degrees of bank held against
+        // the carrot: JSBSim's paper weather 3 closed 11 m of cross-track
+        // error by 3 m in 350 m and touched down 7.7 m off the centreline.
+        let learn = g.bank_ff_rad == 0.0 && course_err.abs() < COURSE_INTEGRATE_BELOW_RAD;
+        let roll = g.bank_ff_rad
+            + if learn {
+                self.course.update(course_err, dt_s)
+            } else {
+                self.course.output_frozen(course_err)
+            };
         // Too fast → pitch up. A gust (10 m/s in two seconds, and back) had the airspeed loop
         // pitch 8° up, climb, and then 12° down: 1.09 × stall at the top,
         // and on short final 9 m/s of sink into the flare (the paper's
@@ -443,6 +473,32 @@ mod tests {
     }
 
     #[test]
+    fn the_course_integrator_learns_a_straight_legs_offset_not_a_turns_error() {
+        let mut cfg = follower().cfg;
+        cfg.course_ki = 0.05;
+        let straight = cruise(0.0);
+        let circle = GuidanceOutput {
+            bank_ff_rad: 0.3,
+            ..cruise(0.0)
+        };
+        // Given a follower that flew a minute on a circle 6° off its course
+        // (the feed-forward banking it), or a minute of a turn 30° off,
+        let after = |g: &GuidanceOutput, course_err_rad: f64| {
+            let mut f = PathFollower::new(cfg);
+            for _ in 0..1200 {
+                f.update(g, -course_err_rad, 35.0, -3.7, 0.05);
+            }
+            // when it is then on a straight leg on its course,
+            f.update(&straight, 0.0, 35.0, -3.7, 0.05).roll_sp_rad
+        };
+        // then it holds the wings level: nothing was learnt from the turn;
+        assert!(after(&circle, 6f64.to_radians()).abs() < 1e-9);
+        assert!(after(&straight, 30f64.to_radians()).abs() < 1e-9);
+        // but a steady 3° offset on a straight leg is trimmed out over time.
+        assert!(after(&straight, 3f64.to_radians()) > 0.05);
+    }
+
+    #[test]
     fn the_flare_begins_from_the_attitude_the_approach_ended_with() {
         // Given a follower that held the nose 2° above the glide pitch on
         // short final (too fast: the speed loop raised it),
@@ -468,10 +524,22 @@ mod tests {
         // then the pitch target goes on from where it was, not back down to
         // the glide pitch (the nose-down that began JSBSim's hard landings),
         assert!((first - last).abs() < 1e-3, "{first} after {last}");
-        // and a new follower (no approach flown) starts from the glide pitch.
+        // A new follower (no approach flown) starts from the glide pitch,
         let mut fresh = follower();
         let p = fresh.update(&flare, 0.0, 38.0, -2.5, 0.05).pitch_sp_rad;
         assert!((p - fresh.cfg.glide_pitch_rad).abs() < 1e-3, "{p}");
+        // and so does one whose approach ended nose down below it (too
+        // slow: the speed loop lowered it): a flare never begins in a dive.
+        let mut slow = follower();
+        let mut below = 0.0;
+        for _ in 0..200 {
+            below = slow
+                .update(&short_final, 0.0, 22.0, -2.5, 0.05)
+                .pitch_sp_rad;
+        }
+        assert!(below < slow.cfg.glide_pitch_rad - 0.01, "the case: {below}");
+        let p = slow.update(&flare, 0.0, 22.0, -2.5, 0.05).pitch_sp_rad;
+        assert!((p - slow.cfg.glide_pitch_rad).abs() < 1e-3, "{p}");
     }
 
     fn cruise(course_sp_rad: f64) -> GuidanceOutput {
