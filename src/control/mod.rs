@@ -11,9 +11,6 @@ use serde::Serialize;
 use crate::guidance::{GuidanceOutput, Phase};
 use crate::units::wrap_pi;
 
-/// The course integrator learns only from errors below this, rad (10°): a
-/// steady offset on a straight leg, not a turn.
-pub const COURSE_INTEGRATE_BELOW_RAD: f64 = 10.0 * std::f64::consts::PI / 180.0;
 /// Largest bank in the flare, rad: enough to hold the centreline, small
 /// enough that a wing tip stays clear and the touchdown limit is met.
 pub const FLARE_BANK_MAX_RAD: f64 = 5.0 * std::f64::consts::PI / 180.0;
@@ -98,16 +95,6 @@ impl SaturatedPi {
         self.update_within(err, dt_s, f64::NEG_INFINITY, f64::INFINITY)
     }
 
-    /// The output for `err` with the integrator held as it is (a transient
-    /// the integrator must not learn from).
-    pub fn output_frozen(&mut self, err: f64) -> f64 {
-        if !err.is_finite() {
-            return 0.0;
-        }
-        let bound = self.pi_bound();
-        (self.kp * err + self.ki * self.integral).clamp(-bound, bound)
-    }
-
     /// [`SaturatedPi::update`] with the output also kept within [`lo`, `hi`]
     /// (a tighter limit the caller imposes for the moment), and the
     /// integrator stopped when that limit holds the output in the direction
@@ -185,6 +172,8 @@ pub struct PathFollower {
     last_pitch_sp_rad: Option<f64>,
     /// The pitch the flare's loop adds to, rad (`None` until the flare).
     flare_base_pitch_rad: Option<f64>,
+    /// The last step flew a circle (a bank feed-forward).
+    in_circle: bool,
 }
 
 /// Time constant of the airspeed the pitch loop sees, s. A gust changes
@@ -222,6 +211,7 @@ impl PathFollower {
             airspeed_filt_gain: (0.0, 0.0),
             last_pitch_sp_rad: None,
             flare_base_pitch_rad: None,
+            in_circle: false,
         }
     }
 
@@ -317,19 +307,17 @@ impl PathFollower {
                 airspeed_sp_mps: g.airspeed_sp_mps,
             };
         }
-        // The course integrator trims a steady offset on a straight leg; in
-        // a turn (a circle's feed-forward, an S-turn's reversal, the roll
-        // onto a new leg) the error is the turn's, and integrated there it
-        // came out onto the final as several degrees of bank held against
-        // the carrot: JSBSim's paper weather 3 closed 11 m of cross-track
-        // error by 3 m in 350 m and touched down 7.7 m off the centreline.
-        let learn = g.bank_ff_rad == 0.0 && course_err.abs() < COURSE_INTEGRATE_BELOW_RAD;
-        let roll = g.bank_ff_rad
-            + if learn {
-                self.course.update(course_err, dt_s)
-            } else {
-                self.course.output_frozen(course_err)
-            };
+        // Leaving a circle (the loiter, the base turn) the course integrator
+        // starts again: what it learnt there is the circle's (the wind's drift
+        // round it, the feed-forward's error), and carried onto the final it
+        // was degrees of bank held against the carrot: JSBSim's paper weather
+        // 3 closed 11 m of cross-track error by 3 m in 350 m and touched down
+        // 7.7 m off the centreline.
+        if self.in_circle && g.bank_ff_rad == 0.0 {
+            self.course.reset();
+        }
+        self.in_circle = g.bank_ff_rad != 0.0;
+        let roll = g.bank_ff_rad + self.course.update(course_err, dt_s);
         // Too fast → pitch up. A gust (10 m/s in two seconds, and back) had the airspeed loop
         // pitch 8° up, climb, and then 12° down: 1.09 × stall at the top,
         // and on short final 9 m/s of sink into the flare (the paper's
@@ -473,7 +461,7 @@ mod tests {
     }
 
     #[test]
-    fn the_course_integrator_learns_a_straight_legs_offset_not_a_turns_error() {
+    fn leaving_a_circle_the_course_integrator_starts_again() {
         let mut cfg = follower().cfg;
         cfg.course_ki = 0.05;
         let straight = cruise(0.0);
@@ -481,21 +469,21 @@ mod tests {
             bank_ff_rad: 0.3,
             ..cruise(0.0)
         };
-        // Given a follower that flew a minute on a circle 6° off its course
-        // (the feed-forward banking it), or a minute of a turn 30° off,
-        let after = |g: &GuidanceOutput, course_err_rad: f64| {
+        // The bank on a straight leg on its course after a minute of
+        // `first` flown 3° off its course.
+        let after = |first: &GuidanceOutput| {
             let mut f = PathFollower::new(cfg);
             for _ in 0..1200 {
-                f.update(g, -course_err_rad, 35.0, -3.7, 0.05);
+                f.update(first, -3f64.to_radians(), 35.0, -3.7, 0.05);
             }
-            // when it is then on a straight leg on its course,
             f.update(&straight, 0.0, 35.0, -3.7, 0.05).roll_sp_rad
         };
-        // then it holds the wings level: nothing was learnt from the turn;
-        assert!(after(&circle, 6f64.to_radians()).abs() < 1e-9);
-        assert!(after(&straight, 30f64.to_radians()).abs() < 1e-9);
-        // but a steady 3° offset on a straight leg is trimmed out over time.
-        assert!(after(&straight, 3f64.to_radians()) > 0.05);
+        // Given a minute on a circle (the feed-forward banking it), when the
+        // straight leg begins, then the wings are level: what the circle
+        // taught is not carried onto the final;
+        assert!(after(&circle).abs() < 1e-9, "{}", after(&circle));
+        // and a steady offset on a straight leg is still trimmed out.
+        assert!(after(&straight) > 0.05, "{}", after(&straight));
     }
 
     #[test]

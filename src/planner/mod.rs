@@ -766,9 +766,9 @@ fn fly_steady_pattern(
 /// path, so a longer leg moves the touchdown hardly at all and only spends
 /// the margin. Aimed at the touchdown, the trim had grown to 250–300 m and
 /// brought the final in on the still-air glide, with none of its margin
-/// (JSBSim seed 51: of the 20 failed landings inside the envelope, 14 were
-/// short, and 13 of them began the final below the still-air glide). A leg longer
-/// by d brings the final in lower by d·(final + downwind slope), whence the
+/// (JSBSim seed 51: of the 14 short landings inside the envelope whose final
+/// the flight log shows, 13 began it at or below the still-air glide). A leg
+/// longer by d brings the final in lower by d·(final + downwind slope), whence the
 /// gain; a secant step follows. The trim may shorten the leg too (never
 /// below none): a pattern that would arrive low turns in early. With the
 /// S-turns turned off the touchdown is aimed at, as before.
