@@ -182,15 +182,11 @@ impl LiveGlide {
 mod tests {
     use super::*;
     use crate::guidance::Runway;
-    use crate::params::{AircraftProfile, DaemonParams};
     use crate::planner::{self, Candidate};
     use nalgebra::Vector2;
 
     fn setup() -> Setup {
-        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-        let p = DaemonParams::load(&root.join("params/masc.toml"), &[]).unwrap();
-        let profile = AircraftProfile::load(&p.aircraft_path()).unwrap();
-        Setup::engine_out(&p, &profile, 0.0)
+        crate::planner::setup::shipped()
     }
 
     /// On the final of a northbound runway at the origin, `agl_m` up.

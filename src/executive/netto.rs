@@ -127,14 +127,9 @@ impl VerticalAir {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::params::{AircraftProfile, DaemonParams};
-    use crate::planner::Setup;
 
     fn glider() -> GliderParams {
-        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-        let p = DaemonParams::load(&root.join("params/masc.toml"), &[]).unwrap();
-        let profile = AircraftProfile::load(&p.aircraft_path()).unwrap();
-        Setup::engine_out(&p, &profile, 0.0).glider
+        crate::planner::setup::shipped().glider
     }
 
     /// A glide at best glide for `duration_s` in air rising at `w_mps`,

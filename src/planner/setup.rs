@@ -184,3 +184,14 @@ impl Setup {
         Cow::Owned(g)
     }
 }
+
+/// The setup of the shipped `params/masc.toml` and its aircraft, at sea
+/// level: what the unit tests plan and fly with.
+#[cfg(test)]
+pub(crate) fn shipped() -> Setup {
+    use crate::params::{AircraftProfile, DaemonParams};
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let p = DaemonParams::load(&root.join("params/masc.toml"), &[]).expect("params/masc.toml");
+    let profile = AircraftProfile::load(&p.aircraft_path()).expect("its aircraft profile");
+    Setup::engine_out(&p, &profile, 0.0)
+}
