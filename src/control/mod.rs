@@ -174,6 +174,8 @@ pub struct PathFollower {
     flare_base_pitch_rad: Option<f64>,
     /// The last step flew a circle (a bank feed-forward).
     in_circle: bool,
+    /// The last step flew the final's S-turns.
+    s_turning: bool,
 }
 
 /// Time constant of the airspeed the pitch loop sees, s. A gust changes
@@ -212,6 +214,7 @@ impl PathFollower {
             last_pitch_sp_rad: None,
             flare_base_pitch_rad: None,
             in_circle: false,
+            s_turning: false,
         }
     }
 
@@ -312,11 +315,17 @@ impl PathFollower {
         // round it, the feed-forward's error), and carried onto the final it
         // was degrees of bank held against the carrot: JSBSim's paper weather
         // 3 closed 11 m of cross-track error by 3 m in 350 m and touched down
-        // 7.7 m off the centreline.
-        if self.in_circle && g.bank_ff_rad == 0.0 {
+        // 7.7 m off the centreline. So too when the S-turns end: through
+        // their reversals (100° of course change at 60°) it learnt errors of
+        // tens of degrees the weave itself asked for, and the short final
+        // after them began with a bias that left the aircraft oscillating
+        // about the centreline to the ground (JSBSim, in nearly still air:
+        // touchdowns 8–10 m off it).
+        if (self.in_circle && g.bank_ff_rad == 0.0) || (self.s_turning && !g.s_turning) {
             self.course.reset();
         }
         self.in_circle = g.bank_ff_rad != 0.0;
+        self.s_turning = g.s_turning;
         let roll = g.bank_ff_rad + self.course.update(course_err, dt_s);
         // Too fast → pitch up. A gust (10 m/s in two seconds, and back) had the airspeed loop
         // pitch 8° up, climb, and then 12° down: 1.09 × stall at the top,
@@ -461,7 +470,7 @@ mod tests {
     }
 
     #[test]
-    fn leaving_a_circle_the_course_integrator_starts_again() {
+    fn leaving_a_circle_or_the_s_turns_the_course_integrator_starts_again() {
         let mut cfg = follower().cfg;
         cfg.course_ki = 0.05;
         let straight = cruise(0.0);
@@ -482,6 +491,12 @@ mod tests {
         // straight leg begins, then the wings are level: what the circle
         // taught is not carried onto the final;
         assert!(after(&circle).abs() < 1e-9, "{}", after(&circle));
+        // so too after a minute of the final's S-turns, their weave ended;
+        let weave = GuidanceOutput {
+            s_turning: true,
+            ..cruise(0.0)
+        };
+        assert!(after(&weave).abs() < 1e-9, "{}", after(&weave));
         // and a steady offset on a straight leg is still trimmed out.
         assert!(after(&straight) > 0.05, "{}", after(&straight));
     }
@@ -539,6 +554,7 @@ mod tests {
             height_agl_m: 500.0,
             distance_to_go_m: 1000.0,
             climb_sp_mps: None,
+            s_turning: false,
             flags: Default::default(),
         }
     }

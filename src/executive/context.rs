@@ -81,7 +81,8 @@ impl GlideContext {
                 air_roughness_mps,
                 params.planner.vertical_air_per_roughness,
                 params.planner.vertical_air_min_mps,
-            );
+            )
+            .with_margin_for_vertical_air(params.planner.vertical_air_margin_sigmas);
         Some(Self {
             setup,
             frame,

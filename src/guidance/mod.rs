@@ -410,6 +410,9 @@ pub struct GuidanceOutput {
     /// In the flare, the vertical speed the exponential flare law asks for
     /// (m/s, up positive); `None` before it.
     pub climb_sp_mps: Option<f64>,
+    /// The course is the final's S-turns' this step (a weave commanded
+    /// about the centreline, not a line to hold).
+    pub s_turning: bool,
     pub flags: GuidanceFlags,
 }
 
@@ -914,6 +917,7 @@ impl Guidance {
         } else {
             self.lead
         };
+        let mut s_turning = false;
         let (carrot, bank_ff, airspeed_sp, to_go): (Carrot, f64, f64, f64) =
             match (self.phase, self.leg) {
                 (Phase::Cruise, _) => {
@@ -982,6 +986,7 @@ impl Guidance {
                     if self.phase != Phase::Flare {
                         if let Some(course) = self.s_turn_course(p, high_m, to_go) {
                             c.course_sp_rad = course;
+                            s_turning = true;
                         }
                     }
                     (c, 0.0, v, to_go)
@@ -1046,6 +1051,7 @@ impl Guidance {
                     .map_or(glide_sink, |v| v.clamp(0.5 * glide_sink, glide_sink));
                 flare_climb_mps(agl, glider.flare_height_m, entry_sink, sink_td)
             }),
+            s_turning,
             flags,
         }
     }

@@ -159,6 +159,9 @@ pub struct PlannerParams {
     pub min_safe_probability: f64,
     pub vertical_air_per_roughness: f64,
     pub vertical_air_min_mps: f64,
+    /// The final's slope margin is at least this many σ of that vertical
+    /// air, as a share of the glide's sink (up to 0.5).
+    pub vertical_air_margin_sigmas: f64,
     pub risk_weight_s: f64,
     /// Ranking: seconds of landing time one knot of ground-level tailwind
     /// at the runway costs (a knot of headwind earns as much).
@@ -697,6 +700,13 @@ impl DaemonParams {
             "m/s",
             0.0,
             3.0,
+        );
+        c.range(
+            "planner.vertical_air_margin_sigmas",
+            p.vertical_air_margin_sigmas,
+            "",
+            0.0,
+            4.0,
         );
         c.range("planner.risk_weight_s", p.risk_weight_s, "s", 0.0, 3600.0);
         c.range(

@@ -1145,6 +1145,7 @@ pub fn footprint(
                     height_agl_m: s.height_m - ground_height_m,
                     distance_to_go_m: 0.0,
                     climb_sp_mps: None,
+                    s_turning: false,
                     flags: Default::default(),
                 };
                 let t = follower.update(&g, s.course_rad(), s.airspeed_mps, s.climb_mps, dt);

@@ -12,6 +12,11 @@ use crate::params::{AircraftProfile, DaemonParams};
 /// Airspeed after the failure must stay above this multiple of the stall
 /// speed for a landing to count (the validation criterion of the project).
 pub const MIN_AIRSPEED_OVER_STALL: f64 = 1.1;
+/// The rough air's margin on the final's slope never exceeds this (the top
+/// of `guidance.final_slope_margin_frac`'s range): beyond it the S-turns,
+/// which fly off what the air does not take, no longer keep the aircraft
+/// on the path.
+pub const MAX_ROUGH_AIR_MARGIN_FRAC: f64 = 0.5;
 
 #[derive(Debug, Clone)]
 pub struct Setup {
@@ -173,6 +178,26 @@ impl Setup {
         self
     }
 
+    /// This setup with the final's slope margin at least `sigmas` σ of the
+    /// vertical air ([`Setup::with_vertical_air`]) as a share of the glide's
+    /// sink, up to [`MAX_ROUGH_AIR_MARGIN_FRAC`]: in rough air the final
+    /// begins higher. Why: the vertical air cannot be foreseen (JSBSim's
+    /// Milspec: the mean of the last 60 s and of the next 90 s correlate by
+    /// −0.08…0.13), only sized, and the S-turns keep the margin on board for
+    /// as long as the air does not take it; over a 90 s final the mean
+    /// vertical air had σ 0.26 / 0.64 / 1.16 m/s at turbulence 0–10 /
+    /// 10–20 / ≥ 20 % (40 flights), against a glide sinking 3.7.
+    pub fn with_margin_for_vertical_air(mut self, sigmas: f64) -> Self {
+        let sink_mps = self.glider.sink_eas_mps(self.glider.best_glide_mps, 0.0);
+        if sink_mps > 0.0 && sigmas.is_finite() {
+            let m = (sigmas.max(0.0) * self.vertical_air_sigma_mps / sink_mps)
+                .min(MAX_ROUGH_AIR_MARGIN_FRAC);
+            let g = &mut self.guidance;
+            g.final_slope_margin_frac = g.final_slope_margin_frac.max(m);
+        }
+        self
+    }
+
     /// The model of the cruise and the loiter: `glider` in this air (itself
     /// in still air, without a copy: every fast-time flight asks for it).
     pub fn cruise_glider(&self) -> Cow<'_, GliderParams> {
@@ -194,4 +219,42 @@ pub(crate) fn shipped() -> Setup {
     let p = DaemonParams::load(&root.join("params/masc.toml"), &[]).expect("params/masc.toml");
     let profile = AircraftProfile::load(&p.aircraft_path()).expect("its aircraft profile");
     Setup::engine_out(&p, &profile, 0.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rough_air_plans_a_higher_final_up_to_the_cap_and_still_air_keeps_the_fixed_margin() {
+        // Given the shipped setup (a 30 % margin on the final's slope, the
+        // vertical air at least 0.5 m/s, 0.7 m/s per m/s of roughness),
+        let fixed = shipped().guidance.final_slope_margin_frac;
+        let sink = shipped()
+            .glider
+            .sink_eas_mps(shipped().glider.best_glide_mps, 0.0);
+        let margin = |roughness_mps: Option<f64>| {
+            shipped()
+                .with_vertical_air(roughness_mps, 0.7, 0.5)
+                .with_margin_for_vertical_air(2.0)
+                .guidance
+                .final_slope_margin_frac
+        };
+        // when the air is still or smooth (2σ of the 0.5 m/s floor is 27 %
+        // of a 3.7 m/s sink), the fixed margin stands;
+        assert!(2.0 * 0.5 / sink < fixed);
+        assert_eq!(margin(None), fixed);
+        assert_eq!(margin(Some(0.3)), fixed);
+        // when it is rough (1.0 m/s: σ 0.7 m/s), 2σ of it as a share of the
+        // sink;
+        let rough = margin(Some(1.0));
+        assert!((rough - 2.0 * 0.7 / sink).abs() < 1e-9, "{rough}");
+        assert!(rough > fixed);
+        // and never past the cap, however rough; 0 σ is the fixed margin.
+        assert_eq!(margin(Some(3.0)), MAX_ROUGH_AIR_MARGIN_FRAC);
+        let none = shipped()
+            .with_vertical_air(Some(3.0), 0.7, 0.5)
+            .with_margin_for_vertical_air(0.0);
+        assert_eq!(none.guidance.final_slope_margin_frac, fixed);
+    }
 }
