@@ -14,9 +14,12 @@
 //! landings that came up short met −6 / −18 / −21 m of vertical air on the
 //! downwind leg, the base and the final (flight-log medians): air sinking
 //! at ~1 m/s for a minute, felt in the energy long before the final. The
-//! guidance takes the measured sink into the rest of the pattern
-//! (`Guidance::set_sinking_air`): a shorter downwind leg, a steeper path on
-//! the final.
+//! guidance can take the measured sink into the rest of the pattern
+//! (`Guidance::set_sinking_air`, `guidance.measured_sink_frac`): a shorter
+//! downwind leg, a steeper path on the final. Off in the shipped files: in
+//! JSBSim's Milspec the mean of the last 60 s says nothing of the next 90 s
+//! (correlation −0.08…0.13 by turbulence level, 40 flights' truth), and
+//! legs cut for it met rising air and landed past the end.
 //!
 //! Over a window of [`WINDOW_S`] (the least-squares slope of the energy
 //! height): horizontal gusts swing the airspeed, and so V²/2g, by metres

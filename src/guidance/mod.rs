@@ -88,7 +88,8 @@ pub struct GuidanceConfig {
     /// (0.1 = 10 %) down to where the S-turns stop: the aircraft starts it
     /// high and flies off the excess with S-turns and speed, so sinking air
     /// it did not predict leaves it on the glide path instead of short of
-    /// the runway.
+    /// the runway. The parameter's value, or more in rough air
+    /// (`Setup::with_margin_for_vertical_air`).
     pub final_slope_margin_frac: f64,
     /// Largest course offset of the S-turns that fly off height on the
     /// final when above its path, rad (0: none).

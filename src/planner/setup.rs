@@ -186,7 +186,8 @@ impl Setup {
     /// −0.08…0.13), only sized, and the S-turns keep the margin on board for
     /// as long as the air does not take it; over a 90 s final the mean
     /// vertical air had σ 0.26 / 0.64 / 1.16 m/s at turbulence 0–10 /
-    /// 10–20 / ≥ 20 % (40 flights), against a glide sinking 3.7.
+    /// 10–20 / ≥ 20 % (40 flights), against a glide sinking 3.7. Call it
+    /// after [`Setup::with_vertical_air`], whose σ it sizes from.
     pub fn with_margin_for_vertical_air(mut self, sigmas: f64) -> Self {
         let sink_mps = self.glider.sink_eas_mps(self.glider.best_glide_mps, 0.0);
         if sink_mps > 0.0 && sigmas.is_finite() {
