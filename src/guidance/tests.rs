@@ -533,3 +533,41 @@ fn measured_sinking_air_turns_the_base_early_for_what_the_rest_of_the_pattern_wi
     gd.set_sinking_air(f64::NAN);
     assert_eq!(gd.sinking_air_mps(), 0.0);
 }
+
+#[test]
+fn the_output_says_when_the_s_turns_command_the_course() {
+    let g = glider();
+    let cfg = GuidanceConfig {
+        s_turn_max_rad: 60f64.to_radians(),
+        final_slope_margin_frac: 0.3,
+        ..cfg()
+    };
+    // Given the aircraft on a straight-in final to a northbound runway,
+    let probe = at(-6000.0, 0.0, 1000.0, 0.0);
+    let geo = LandingGeometry::new(runway(), &probe, [0.0, 0.0], &g, &cfg);
+    let path_at =
+        |north_m: f64| runway().height_m + geo.final_path_height_m(geo.aim_ne_m.x - north_m);
+    let start = at(-6000.0, 0.0, path_at(-6000.0) + 20.0, 0.0);
+    let mut gd = Guidance::new(geo, &start, cfg);
+    gd.update(&start, [0.0; 2], &g);
+    assert!(matches!(gd.leg(), Leg::Final { .. }), "{:?}", gd.leg());
+    // when it is 20 m above the path far out, the S-turns fly the course
+    // (the follower starts its course integrator again when they end);
+    let high = gd.update(
+        &at(-5500.0, 0.0, path_at(-5500.0) + 20.0, 0.0),
+        [0.0; 2],
+        &g,
+    );
+    assert!(high.s_turning);
+    assert!(wrap_pi(high.course_sp_rad - runway().heading_rad).abs() > 0.1);
+    // when it is on the path, or high inside the short final, they do not.
+    let on = gd.update(&at(-5000.0, 0.0, path_at(-5000.0), 0.0), [0.0; 2], &g);
+    assert!(!on.s_turning);
+    let n_short = geo.aim_ne_m.x - 0.5 * geo.short_final_m;
+    let short = gd.update(
+        &at(n_short, 0.0, path_at(n_short) + 20.0, 0.0),
+        [0.0; 2],
+        &g,
+    );
+    assert!(!short.s_turning);
+}
