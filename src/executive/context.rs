@@ -259,7 +259,51 @@ impl PlanJob {
 
 #[cfg(test)]
 mod tests {
-    use super::WindMean;
+    use super::{GlideContext, WindMean};
+    use crate::geo::Geodetic;
+    use crate::params::{AircraftProfile, DaemonParams};
+    use crate::telemetry::state::{Position, Stamped, VehicleState};
+
+    #[test]
+    fn the_glide_is_planned_with_a_final_margin_sized_to_the_air_measured_before_the_failure() {
+        // Given the shipped parameters (a 30 % margin, 2σ of the vertical
+        // air) and an aircraft whose position is known,
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+        let p = DaemonParams::load(&root.join("params/masc.toml"), &[]).expect("params");
+        let profile = AircraftProfile::load(&p.aircraft_path()).expect("profile");
+        let state = VehicleState {
+            position: Some(Stamped {
+                value: Position {
+                    geodetic: Geodetic {
+                        lat_rad: 0.7,
+                        lon_rad: -1.3,
+                        alt_m: 1500.0,
+                    },
+                    alt_rel_home_m: 1000.0,
+                    ned_m: None,
+                    height_m: None,
+                },
+                t_s: 10.0,
+            }),
+            ..VehicleState::default()
+        };
+        let margin = |roughness_mps: Option<f64>| {
+            GlideContext::new(&p, &profile, None, &[], [0.0; 2], &state, roughness_mps)
+                .expect("a context")
+                .setup
+                .guidance
+                .final_slope_margin_frac
+        };
+        // when the air was smooth or not measured, the glide is planned
+        // with the fixed margin; when it was rough (1.5 m/s), with a larger
+        // one, at most the cap.
+        let fixed = p.guidance.final_slope_margin_frac;
+        assert_eq!(margin(None), fixed);
+        assert_eq!(margin(Some(0.2)), fixed);
+        let rough = margin(Some(1.5));
+        assert!(rough > fixed + 0.1, "{rough}");
+        assert!(rough <= crate::planner::setup::MAX_ROUGH_AIR_MARGIN_FRAC);
+    }
 
     #[test]
     fn the_wind_mean_follows_slowly_and_ignores_what_is_not_news() {
