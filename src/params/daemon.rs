@@ -159,8 +159,10 @@ pub struct PlannerParams {
     pub min_safe_probability: f64,
     pub vertical_air_per_roughness: f64,
     pub vertical_air_min_mps: f64,
-    /// The final's slope margin is at least this many σ of that vertical
-    /// air, as a share of the glide's sink (up to 0.5).
+    /// The final's slope margin is at least this many σ of the vertical air
+    /// the probability samples meet (`vertical_air_per_roughness` × the
+    /// roughness, at least `vertical_air_min_mps`), as a share of the
+    /// glide's sink (up to 0.5).
     pub vertical_air_margin_sigmas: f64,
     pub risk_weight_s: f64,
     /// Ranking: seconds of landing time one knot of ground-level tailwind
