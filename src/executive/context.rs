@@ -261,16 +261,13 @@ impl PlanJob {
 mod tests {
     use super::{GlideContext, WindMean};
     use crate::geo::Geodetic;
-    use crate::params::{AircraftProfile, DaemonParams};
     use crate::telemetry::state::{Position, Stamped, VehicleState};
 
     #[test]
     fn the_glide_is_planned_with_a_final_margin_sized_to_the_air_measured_before_the_failure() {
         // Given the shipped parameters (a 30 % margin, 2σ of the vertical
         // air) and an aircraft whose position is known,
-        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-        let p = DaemonParams::load(&root.join("params/masc.toml"), &[]).expect("params");
-        let profile = AircraftProfile::load(&p.aircraft_path()).expect("profile");
+        let (p, profile) = crate::planner::setup::shipped_files();
         let state = VehicleState {
             position: Some(Stamped {
                 value: Position {

@@ -185,10 +185,6 @@ mod tests {
     use crate::planner::{self, Candidate};
     use nalgebra::Vector2;
 
-    fn setup() -> Setup {
-        crate::planner::setup::shipped()
-    }
-
     /// On the final of a northbound runway at the origin, `agl_m` up.
     fn on_final(agl_m: f64, t_s: f64) -> GliderState {
         GliderState {
@@ -207,7 +203,7 @@ mod tests {
     #[test]
     fn a_balloon_in_the_flare_is_not_a_touchdown() {
         // Given a live glide in its flare, floating at 37 m/s (touchdown 28),
-        let setup = setup();
+        let setup = planner::setup::shipped();
         let site = Candidate {
             name: "rwy".into(),
             runway: Runway {

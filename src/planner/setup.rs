@@ -211,14 +211,21 @@ impl Setup {
     }
 }
 
-/// The setup of the shipped `params/masc.toml` and its aircraft, at sea
-/// level: what the unit tests plan and fly with.
+/// The shipped `params/masc.toml` and its aircraft profile, for the unit
+/// tests.
 #[cfg(test)]
-pub(crate) fn shipped() -> Setup {
-    use crate::params::{AircraftProfile, DaemonParams};
+pub(crate) fn shipped_files() -> (DaemonParams, AircraftProfile) {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let p = DaemonParams::load(&root.join("params/masc.toml"), &[]).expect("params/masc.toml");
     let profile = AircraftProfile::load(&p.aircraft_path()).expect("its aircraft profile");
+    (p, profile)
+}
+
+/// The setup of the shipped files ([`shipped_files`]), at sea level: what
+/// the unit tests plan and fly with.
+#[cfg(test)]
+pub(crate) fn shipped() -> Setup {
+    let (p, profile) = shipped_files();
     Setup::engine_out(&p, &profile, 0.0)
 }
 
@@ -230,12 +237,11 @@ mod tests {
     fn rough_air_plans_a_higher_final_up_to_the_cap_and_still_air_keeps_the_fixed_margin() {
         // Given the shipped setup (a 30 % margin on the final's slope, the
         // vertical air at least 0.5 m/s, 0.7 m/s per m/s of roughness),
-        let fixed = shipped().guidance.final_slope_margin_frac;
-        let sink = shipped()
-            .glider
-            .sink_eas_mps(shipped().glider.best_glide_mps, 0.0);
+        let base = shipped();
+        let fixed = base.guidance.final_slope_margin_frac;
+        let sink = base.glider.sink_eas_mps(base.glider.best_glide_mps, 0.0);
         let margin = |roughness_mps: Option<f64>| {
-            shipped()
+            base.clone()
                 .with_vertical_air(roughness_mps, 0.7, 0.5)
                 .with_margin_for_vertical_air(2.0)
                 .guidance
@@ -253,7 +259,7 @@ mod tests {
         assert!(rough > fixed);
         // and never past the cap, however rough; 0 σ is the fixed margin.
         assert_eq!(margin(Some(3.0)), MAX_ROUGH_AIR_MARGIN_FRAC);
-        let none = shipped()
+        let none = base
             .with_vertical_air(Some(3.0), 0.7, 0.5)
             .with_margin_for_vertical_air(0.0);
         assert_eq!(none.guidance.final_slope_margin_frac, fixed);
