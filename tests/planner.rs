@@ -806,3 +806,34 @@ fn in_still_air_the_margin_carried_past_the_s_turns_lands_at_the_target_not_beyo
         );
     }
 }
+
+#[test]
+fn the_ground_clearance_moves_the_contact_up_and_leaves_the_landing_where_it_was() {
+    // Given trial 1 planned in still air with the c172p's ground clearance
+    // (its reported position 1.3 m above its wheels) and with none,
+    let sc = scenario("paper-t1-trial1.toml");
+    let (with, _) = setup_for(&sc);
+    assert!(with.glider.ground_clearance_m > 1.0);
+    let mut without = with.clone();
+    without.glider.ground_clearance_m = 0.0;
+    let start = masc::sim::state_at_failure(&sc, &masc::model::weather::WindField::calm());
+    let runway = masc::sim::candidates(&sc)[0].runway;
+    let land = |setup: &Setup| {
+        let placed = masc::planner::Pattern::fresh(setup, &start, runway, [0.0, 0.0]);
+        let (_, flight) = masc::planner::trimmed_flight(setup, &start, placed, [0.0, 0.0]);
+        flight.touchdown.expect("lands")
+    };
+    // when each is flown in fast time to contact,
+    let (a, b) = (land(&with), land(&without));
+    println!(
+        "clearance: along {:.0} m, sink {:.2} m/s; none: along {:.0} m, sink {:.2} m/s",
+        a.along_m, a.sink_mps, b.along_m, b.sink_mps
+    );
+    // then the wheels meet the runway where and as the flare planned it:
+    // the flare and the contact both moved up by the clearance (had only
+    // the flare, it would float the last 1.3 m at the touchdown sink, some
+    // 90 m further; had only the contact, it would meet the runway 2 s
+    // early at 1.0 m/s).
+    assert!((a.along_m - b.along_m).abs() < 20.0);
+    assert!((a.sink_mps - b.sink_mps).abs() < 0.1);
+}

@@ -444,7 +444,9 @@ impl Bridge {
         }
         let contact = match self.plant.on_ground() {
             Some(wow) => wow || truth.height_m <= ground - 2.0,
-            None => truth.height_m <= ground,
+            // The built-in plant flies the profile's aircraft, whose wheels
+            // are its ground clearance below the position it reports.
+            None => truth.height_m <= ground + self.profile.flare.ground_clearance_m,
         };
         if contact {
             let contact = Contact {

@@ -12,8 +12,12 @@ use crate::guidance::{GuidanceOutput, Phase};
 use crate::units::wrap_pi;
 
 /// Largest bank in the flare, rad: enough to hold the centreline, small
-/// enough that a wing tip stays clear and the touchdown limit is met.
-pub const FLARE_BANK_MAX_RAD: f64 = 5.0 * std::f64::consts::PI / 180.0;
+/// enough that a wing tip stays clear and the touchdown limit is met (the
+/// c172p's 10°, with room for the roll response). At 5°, 0.9 m/s² of side
+/// force, a gust in the paper's weather 4 (12 % turbulence, built-in
+/// model) drifted the flare 2.9 m/s across and it touched down 7.6 m off
+/// the centreline, beyond a quarter of the runway's width.
+pub const FLARE_BANK_MAX_RAD: f64 = 7.0 * std::f64::consts::PI / 180.0;
 /// Flare: pitch per vertical-speed error (climb target − climb), rad/(m/s).
 /// About 3° for each m/s the sink exceeds the flare law's.
 const FLARE_KP_RAD_PER_MPS: f64 = 0.05;

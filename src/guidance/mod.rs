@@ -117,6 +117,14 @@ pub struct GuidanceFlags {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct LandingGeometry {
     pub runway: Runway,
+    /// The height the reported position has when the wheels touch the
+    /// runway, m: the runway's plus the aircraft's ground clearance. The
+    /// glide path, the flare, its law and the landed height are measured
+    /// from it (JSBSim's c172p reports its centre of gravity, 1.3 m above
+    /// its wheels: measured from the runway, the flare met it with 1.3 m
+    /// still to go in its law, 2 s early, at 1.4 m/s instead of 0.5, some
+    /// 60 m short of the float the plan aimed short by).
+    pub contact_height_m: f64,
     /// Where the glide path meets the runway (before the flare's float).
     pub aim_ne_m: Vector2<f64>,
     /// U: start of the shortest final (the paper's (x_u, y_u)).
@@ -256,10 +264,12 @@ impl LandingGeometry {
             short_final_slope,
             final_slope,
         );
+        let contact_height_m = runway.height_m + glider.ground_clearance_m.max(0.0);
         let cutoff_height_m =
-            runway.height_m + final_height_m + std::f64::consts::PI * radius * loiter_slope;
+            contact_height_m + final_height_m + std::f64::consts::PI * radius * loiter_slope;
         Self {
             runway,
+            contact_height_m,
             aim_ne_m: aim,
             approach_start_ne_m: approach_start,
             downwind_start_ne_m: downwind_start,
@@ -372,7 +382,7 @@ impl LandingGeometry {
     /// Height needed at `p` to glide straight to U and fly the shortest final,
     /// with slope `slope` on the way to U.
     pub fn height_needed_direct(&self, p: Vector2<f64>, slope: f64) -> f64 {
-        self.runway.height_m
+        self.contact_height_m
             + self.final_path_height_m(self.final_length_m)
             + (p - self.approach_start_ne_m).norm() * slope
     }
@@ -752,9 +762,10 @@ impl Guidance {
         let h = if s.height_m.is_finite() {
             s.height_m
         } else {
-            g.runway.height_m
+            g.contact_height_m
         };
-        let agl = h - g.runway.height_m;
+        // The wheels' height above the runway (see `contact_height_m`).
+        let agl = h - g.contact_height_m;
         // Energy height: speed above best glide is height the glider can still
         // trade ((V² − V*²)/2g in true airspeed); it counts for the decisions.
         // One density evaluation per update: true airspeeds at this height.
@@ -845,7 +856,7 @@ impl Guidance {
             let (vg, _) = ground_speed_along(dir, v_tas, wind);
             let slope =
                 (glider.sink_eas_mps(glider.best_glide_mps, 0.0) * k_tas + sinking_air_mps) / vg;
-            g.runway.height_m + g.final_path_height_now_m(to_go, slope)
+            g.contact_height_m + g.final_path_height_now_m(to_go, slope)
         };
 
         // Legs of the approach.

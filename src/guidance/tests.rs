@@ -65,6 +65,7 @@ fn cutoff_height_is_higher_in_a_headwind_and_lower_in_a_tailwind() {
     assert!((diff - expected_diff).abs() < 1e-9);
     // In calm air: the final and the half turn, from the polar.
     let expected_calm = 100.0
+        + g.ground_clearance_m
         + calm.final_length_m * calm.final_slope
         + std::f64::consts::PI * calm.loiter_radius_m * calm.loiter_slope;
     assert!((calm.cutoff_height_m - expected_calm).abs() < 1e-9);
@@ -332,7 +333,8 @@ fn the_flare_law_starts_from_the_sink_the_flare_began_with() {
     let first_climb_sp = |sink_mps: f64| {
         let mut gd = Guidance::new(geo, &start, cfg());
         gd.update(&start, [0.0, 0.0], &g);
-        let mut s = at(-100.0, 0.0, 100.0 + g.flare_height_m - 0.01, 0.0);
+        let h = 100.0 + g.ground_clearance_m + g.flare_height_m - 0.01;
+        let mut s = at(-100.0, 0.0, h, 0.0);
         s.climb_mps = -sink_mps;
         let out = gd.update(&s, [0.0, 0.0], &g);
         assert_eq!(out.phase, Phase::Flare);
@@ -570,4 +572,39 @@ fn the_output_says_when_the_s_turns_command_the_course() {
         &g,
     );
     assert!(!short.s_turning);
+}
+
+#[test]
+fn the_flare_is_flown_on_the_height_of_the_wheels_not_of_the_reported_position() {
+    // Given the c172p, whose reported position (its centre of gravity in
+    // JSBSim) stands its ground clearance above its wheels,
+    let g = glider();
+    assert!((g.ground_clearance_m - 1.3).abs() < 1e-9);
+    let start = at(-2500.0, 0.0, 100.0 + 200.0, 0.0);
+    let geo = LandingGeometry::new(runway(), &start, [0.0, 0.0], &g, &cfg());
+    let mut gd = Guidance::new(geo, &start, cfg());
+    gd.update(&start, [0.0, 0.0], &g);
+    // when the wheels are just above the flare height, no flare yet, and
+    // the height reported is the wheels';
+    let above = g.ground_clearance_m + g.flare_height_m + 0.5;
+    let out = gd.update(&at(-150.0, 0.0, 100.0 + above, 0.0), [0.0, 0.0], &g);
+    assert_ne!(out.phase, Phase::Flare);
+    assert!((out.height_agl_m - (g.flare_height_m + 0.5)).abs() < 1e-9);
+    // when the position is just above the flare height, the wheels are
+    // below it: the flare begins;
+    let wheels_in = at(-100.0, 0.0, 100.0 + g.flare_height_m + 0.5, 0.0);
+    assert_eq!(gd.update(&wheels_in, [0.0, 0.0], &g).phase, Phase::Flare);
+    // and its law reaches the touchdown sink where the wheels meet the
+    // runway, not with the clearance still to go (from the position, it
+    // asked for 1.3 m / τ more: JSBSim touched down at 1.4 m/s).
+    let on_wheels = at(-50.0, 0.0, 100.0 + g.ground_clearance_m, 0.0);
+    let out = gd.update(&on_wheels, [0.0, 0.0], &g);
+    let glide_sink = g.sink_tas_mps(g.best_glide_mps, 0.0, 100.0);
+    let sink_td = 0.5_f64.min(0.5 * glide_sink);
+    assert!(
+        (out.climb_sp_mps.unwrap() + sink_td).abs() < 1e-9,
+        "{:?}",
+        out.climb_sp_mps
+    );
+    assert!(out.height_agl_m.abs() < 1e-9);
 }

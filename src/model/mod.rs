@@ -111,6 +111,10 @@ pub struct GliderParams {
     pub airspeed_time_constant_s: f64,
     pub turn_radius_m: f64,
     pub flare_height_m: f64,
+    /// Height of the reported position above the wheels on the ground, m
+    /// (`flare.ground_clearance_m`): the runway's height plus this is
+    /// where the wheels touch.
+    pub ground_clearance_m: f64,
     pub touchdown_airspeed_mps: f64,
     /// Mean sea level altitude of the local frame's height 0 (for density).
     pub origin_alt_msl_m: f64,
@@ -155,6 +159,7 @@ impl GliderParams {
             airspeed_time_constant_s: profile.dynamics.airspeed_time_constant_s,
             turn_radius_m: profile.dynamics.turn_radius_m,
             flare_height_m: profile.flare.flare_height_m,
+            ground_clearance_m: profile.flare.ground_clearance_m,
             touchdown_airspeed_mps: profile.flare.touchdown_airspeed_mps,
             origin_alt_msl_m,
             tas_table: tas_table(),

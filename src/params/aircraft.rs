@@ -343,6 +343,11 @@ pub struct Flare {
     /// The airspeed the hold-off bleeds towards, as a multiple of stall.
     #[serde(default = "default_holdoff_airspeed_over_stall")]
     pub holdoff_airspeed_over_stall: f64,
+    /// How high the point whose altitude the autopilot reports stands above
+    /// the runway with the aircraft on its wheels, m (absent: 0). The
+    /// flare, its float and the landed height are heights of the wheels.
+    #[serde(default)]
+    pub ground_clearance_m: f64,
 }
 
 fn default_holdoff_airspeed_over_stall() -> f64 {
@@ -622,6 +627,13 @@ impl AircraftProfile {
 
         let f = &self.flare;
         c.range("flare.flare_height_m", f.flare_height_m, "m", 0.5, 50.0);
+        c.range(
+            "flare.ground_clearance_m",
+            f.ground_clearance_m,
+            "m",
+            0.0,
+            10.0,
+        );
         c.range(
             "flare.flare_pitch_deg",
             f.flare_pitch_deg,

@@ -298,6 +298,7 @@ impl FastTime {
                 .max(setup.step_s),
         );
         let runway = self.flight.geometry.runway;
+        let contact_height_m = self.flight.geometry.contact_height_m;
         let verdict_only = self.give_up_in_wind.is_some();
         let mut steps = 0u32;
         while self.s.t_s < self.t_max_s {
@@ -362,7 +363,8 @@ impl FastTime {
             flight.max_bank_rad = flight.max_bank_rad.max(s.bank_rad.abs());
             flight.max_pitch_sp_rad = flight.max_pitch_sp_rad.max(target.pitch_sp_rad);
             flight.min_pitch_sp_rad = flight.min_pitch_sp_rad.min(target.pitch_sp_rad);
-            if s.height_m <= runway.height_m {
+            // Contact is the wheels' (the reported position is above them).
+            if s.height_m <= contact_height_m {
                 let (along_m, cross_m) = runway.along_cross(s.pos_ne_m());
                 flight.touchdown = Some(Touchdown {
                     t_s: s.t_s,
