@@ -297,6 +297,11 @@ fn broken_aircraft_profiles_name_the_key() {
             "full_throttle_rpm = 600.0",
             "engine.full_throttle_rpm",
         ),
+        (
+            "ground_clearance_m = 1.3",
+            "ground_clearance_m = -1.3",
+            "flare.ground_clearance_m",
+        ),
     ] {
         assert!(good.contains(from), "{from}");
         let (_dir, path) = temp_params("broken.toml", &good.replace(from, to));
