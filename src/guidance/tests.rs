@@ -548,7 +548,7 @@ fn the_output_says_when_the_s_turns_command_the_course() {
     let probe = at(-6000.0, 0.0, 1000.0, 0.0);
     let geo = LandingGeometry::new(runway(), &probe, [0.0, 0.0], &g, &cfg);
     let path_at =
-        |north_m: f64| runway().height_m + geo.final_path_height_m(geo.aim_ne_m.x - north_m);
+        |north_m: f64| geo.contact_height_m + geo.final_path_height_m(geo.aim_ne_m.x - north_m);
     let start = at(-6000.0, 0.0, path_at(-6000.0) + 20.0, 0.0);
     let mut gd = Guidance::new(geo, &start, cfg);
     gd.update(&start, [0.0; 2], &g);

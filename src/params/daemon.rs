@@ -9,6 +9,10 @@ use serde::Deserialize;
 use super::check::{from_config, Checker, ParamError};
 use crate::link::ConnectionString;
 
+/// The top of `guidance.final_slope_margin_frac`'s range (and of the margin
+/// rough air may raise it to, `planner::setup::MAX_ROUGH_AIR_MARGIN_FRAC`).
+pub const FINAL_SLOPE_MARGIN_MAX_FRAC: f64 = 0.5;
+
 /// All daemon parameters, in SI units (degrees only where a person types them).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -575,7 +579,7 @@ impl DaemonParams {
             g.final_slope_margin_frac,
             "",
             0.0,
-            0.5,
+            FINAL_SLOPE_MARGIN_MAX_FRAC,
         );
         c.range(
             "guidance.s_turn_max_deg",

@@ -12,11 +12,11 @@ use crate::params::{AircraftProfile, DaemonParams};
 /// Airspeed after the failure must stay above this multiple of the stall
 /// speed for a landing to count (the validation criterion of the project).
 pub const MIN_AIRSPEED_OVER_STALL: f64 = 1.1;
-/// The rough air's margin on the final's slope never exceeds this (the top
-/// of `guidance.final_slope_margin_frac`'s range): beyond it the S-turns,
-/// which fly off what the air does not take, no longer keep the aircraft
-/// on the path.
-pub const MAX_ROUGH_AIR_MARGIN_FRAC: f64 = 0.5;
+/// The rough air's margin on the final's slope never exceeds the top of
+/// `guidance.final_slope_margin_frac`'s range: beyond it the S-turns, which
+/// fly off what the air does not take, no longer keep the aircraft on the
+/// path.
+pub const MAX_ROUGH_AIR_MARGIN_FRAC: f64 = crate::params::daemon::FINAL_SLOPE_MARGIN_MAX_FRAC;
 
 #[derive(Debug, Clone)]
 pub struct Setup {
