@@ -559,6 +559,7 @@ mod tests {
             distance_to_go_m: 1000.0,
             climb_sp_mps: None,
             s_turning: false,
+            energy_above_path_m: None,
             flags: Default::default(),
         }
     }

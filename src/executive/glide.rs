@@ -3,7 +3,7 @@
 
 use super::decision::LoiterState;
 use crate::control::{AttitudeTarget, PathFollower};
-use crate::guidance::{Guidance, GuidanceOutput, LandingGeometry, Phase};
+use crate::guidance::{Guidance, GuidanceOutput, LandingGeometry, Leg, Phase};
 use crate::model::GliderState;
 use crate::planner::{Pattern, Setup, SiteEvaluation};
 
@@ -44,6 +44,28 @@ pub struct GlideStep {
     pub target: AttitudeTarget,
     /// The phase changed on this step (from, to).
     pub phase_change: Option<(Phase, Phase)>,
+    /// The approach's leg changed on this step (the new one), or the final
+    /// passed the point where its S-turns stop (`ApproachMark::ShortFinal`).
+    pub approach_mark: Option<ApproachMark>,
+}
+
+/// A point of the approach worth a line in the events: where its energy
+/// stood against the plan is where a landing's miss was made.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ApproachMark {
+    Leg(Leg),
+    /// On the final, [`crate::guidance::LandingGeometry::short_final_m`]
+    /// from the aim point: from here on speed is all that holds the path.
+    ShortFinal,
+}
+
+impl ApproachMark {
+    pub fn name(&self) -> &'static str {
+        match self {
+            ApproachMark::Leg(leg) => leg.name(),
+            ApproachMark::ShortFinal => "short_final",
+        }
+    }
 }
 
 impl LiveGlide {
@@ -165,7 +187,25 @@ impl LiveGlide {
         let dt = dt.clamp(1e-3, MAX_STEP_S);
         self.last_step_t_s = s.t_s;
         let before = self.guidance.phase();
+        let leg_before = self.guidance.leg();
+        let to_go_before = self.last.map(|(g, _)| g.distance_to_go_m);
         let g = self.guidance.update(s, wind_ne_mps, &setup.glider);
+        let leg = self.guidance.leg();
+        let short_final_m = self.guidance.geometry.short_final_m;
+        let approach_mark = if g.phase < Phase::Approach {
+            None
+        } else if std::mem::discriminant(&leg) != std::mem::discriminant(&leg_before)
+            || before < Phase::Approach
+        {
+            Some(ApproachMark::Leg(leg))
+        } else {
+            let passed = matches!(leg, Leg::Final { .. })
+                && g.phase < Phase::Flare
+                && short_final_m > 0.0
+                && to_go_before.is_some_and(|m| m > short_final_m)
+                && g.distance_to_go_m <= short_final_m;
+            passed.then_some(ApproachMark::ShortFinal)
+        };
         let target = self
             .follower
             .update(&g, s.course_rad(), s.airspeed_mps, s.climb_mps, dt);
@@ -174,6 +214,7 @@ impl LiveGlide {
             guidance: g,
             target,
             phase_change: (g.phase != before).then_some((before, g.phase)),
+            approach_mark,
         })
     }
 }
@@ -242,5 +283,76 @@ mod tests {
         g3.step(&setup, &on_final(3.0, 0.1), [0.0, 0.0]).unwrap();
         assert!(!g3.touched_down(1.0, 0.2, low, false, 37.0, 28.0));
         assert!(g3.touched_down(1.1, 0.2, low, false, 30.0, 28.0));
+    }
+
+    #[test]
+    fn the_approach_marks_each_leg_and_the_end_of_the_s_turns_once() {
+        // Given a glide judged from 6 km out on the extended centreline of a
+        // northbound runway, 700 m up (too low for a pattern: straight to
+        // the final's start),
+        let setup = planner::setup::shipped();
+        let site = Candidate {
+            name: "rwy".into(),
+            runway: Runway {
+                threshold_ne_m: Vector2::new(0.0, 0.0),
+                height_m: 0.0,
+                heading_rad: 0.0,
+                length_m: 1200.0,
+                width_m: 30.0,
+            },
+            cost_s: 0.0,
+        };
+        let at = |t_s: f64| GliderState {
+            t_s,
+            north_m: -6000.0 + 35.0 * t_s,
+            east_m: 0.0,
+            height_m: (700.0 - 3.6 * t_s).max(0.0),
+            heading_rad: 0.0,
+            bank_rad: 0.0,
+            airspeed_mps: 35.0,
+            climb_mps: -3.6,
+            vel_ne_mps: [35.0, 0.0],
+        };
+        let judged = planner::evaluate(&setup, &at(0.0), [0.0, 0.0], &site);
+        let mut g = LiveGlide::new(&setup, 0, &judged, &at(0.0));
+        let short_final_m = g.guidance.geometry.short_final_m;
+        assert!(short_final_m > 0.0);
+        // when it flies the centreline down to the ground,
+        let mut marks = Vec::new();
+        for k in 1..=2000 {
+            let t_s = 0.1 * f64::from(k);
+            let step = g.step(&setup, &at(t_s), [0.0, 0.0]).unwrap();
+            let out = step.guidance;
+            // (the energy above the path is the final's, before the flare)
+            let on_final = matches!(g.guidance.leg(), Leg::Final { .. });
+            assert_eq!(
+                out.energy_above_path_m.is_some(),
+                on_final && out.phase == Phase::Approach,
+                "{out:?}"
+            );
+            if let Some(m) = step.approach_mark {
+                marks.push((m, out.distance_to_go_m));
+            }
+            if out.phase == Phase::Flare {
+                break;
+            }
+        }
+        // then the approach is marked as it begins (the line to the final's
+        // start), as the final begins, and once more where the S-turns
+        // stop, short_final_m before the aim.
+        assert_eq!(marks.len(), 3, "{marks:?}");
+        assert!(
+            matches!(marks[0].0, ApproachMark::Leg(Leg::Intercept { .. })),
+            "{marks:?}"
+        );
+        assert!(
+            matches!(marks[1].0, ApproachMark::Leg(Leg::Final { .. })),
+            "{marks:?}"
+        );
+        assert_eq!(marks[2].0, ApproachMark::ShortFinal);
+        assert!(
+            marks[2].1 <= short_final_m && marks[2].1 > short_final_m - 10.0,
+            "{marks:?}"
+        );
     }
 }

@@ -1040,6 +1040,21 @@ impl Executive {
                 self.queue_plan(s, wind, PlanReason::PhaseChange);
             }
         }
+        if let Some(mark) = step.approach_mark {
+            let g = &step.guidance;
+            tracing::debug!(leg = mark.name(), site = %site, height_agl_m = g.height_agl_m, energy_above_path_m = ?g.energy_above_path_m, "approach leg");
+            self.note(
+                "approach_leg",
+                json!({
+                    "leg": mark.name(),
+                    "site": site,
+                    "height_agl_m": g.height_agl_m,
+                    "distance_to_go_m": g.distance_to_go_m,
+                    "energy_above_path_m": g.energy_above_path_m,
+                    "vertical_air_mps": vertical_air_mps,
+                }),
+            );
+        }
         // Landed: on the ground by our height or by the autopilot's word.
         let on_ground = state
             .fresh(&state.landed_state, 2.0)

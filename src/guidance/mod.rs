@@ -406,6 +406,17 @@ pub enum Leg {
     Final { start_ne_m: Vector2<f64> },
 }
 
+impl Leg {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Leg::Downwind { .. } => "downwind",
+            Leg::Base { .. } => "base",
+            Leg::Intercept { .. } => "intercept",
+            Leg::Final { .. } => "final",
+        }
+    }
+}
+
 /// What guidance asks of the path follower.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct GuidanceOutput {
@@ -424,6 +435,10 @@ pub struct GuidanceOutput {
     /// The course is the final's S-turns' this step (a weave commanded
     /// about the centreline, not a line to hold).
     pub s_turning: bool,
+    /// On the final before the flare, the energy height above the path its
+    /// S-turns and speed hold, m (+ high); `None` elsewhere. For the record:
+    /// where on the approach a landing's miss was made.
+    pub energy_above_path_m: Option<f64>,
     pub flags: GuidanceFlags,
 }
 
@@ -930,6 +945,7 @@ impl Guidance {
             self.lead
         };
         let mut s_turning = false;
+        let mut energy_above_path_m = None;
         let (carrot, bank_ff, airspeed_sp, to_go): (Carrot, f64, f64, f64) =
             match (self.phase, self.leg) {
                 (Phase::Cruise, _) => {
@@ -996,6 +1012,7 @@ impl Guidance {
                             .min(1.3 * glider.best_glide_mps)
                     };
                     if self.phase != Phase::Flare {
+                        energy_above_path_m = Some(h_energy - final_path_now(to_go));
                         if let Some(course) = self.s_turn_course(p, high_m, to_go) {
                             c.course_sp_rad = course;
                             s_turning = true;
@@ -1064,6 +1081,7 @@ impl Guidance {
                 flare_climb_mps(agl, glider.flare_height_m, entry_sink, sink_td)
             }),
             s_turning,
+            energy_above_path_m: energy_above_path_m.filter(|m| m.is_finite()),
             flags,
         }
     }

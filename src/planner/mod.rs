@@ -1148,6 +1148,7 @@ pub fn footprint(
                     distance_to_go_m: 0.0,
                     climb_sp_mps: None,
                     s_turning: false,
+                    energy_above_path_m: None,
                     flags: Default::default(),
                 };
                 let t = follower.update(&g, s.course_rad(), s.airspeed_mps, s.climb_mps, dt);
