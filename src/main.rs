@@ -610,6 +610,7 @@ fn plan_json(plan: &masc::planner::Plan) -> serde_json::Value {
                 "arrival_margin_m": e.arrival_margin_m,
                 "reason": e.reason,
                 "safe_probability": e.safe_probability,
+                "sample_safe_share": e.sample_safe_share,
                 "tailwind_kts": e.tailwind_kts,
                 "crosswind_kts": e.crosswind_kts,
                 "within_wind_limits": e.within_wind_limits,

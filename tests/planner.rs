@@ -608,8 +608,15 @@ fn a_wind_sample_that_stops_early_is_counted_as_its_whole_flight() {
                 lands += 1;
             }
         }
-        // then the share that lands is the evaluation's probability.
-        let p = e.safe_probability.unwrap();
+        // then the share that lands is the evaluation's sample share, and
+        // its probability that share through the calibration.
+        let p = e.sample_safe_share.unwrap();
+        assert_eq!(
+            e.safe_probability,
+            Some(setup.calibration.probability(p)),
+            "{}",
+            c.name
+        );
         assert_eq!(
             lands as f64 / 32.0,
             p,
@@ -637,10 +644,10 @@ fn the_vertical_air_samples_are_normal_quantiles_that_lower_the_probability() {
     let (mut setup, _) = setup_for(&sc);
     setup.wind_samples = 16;
     let (_, calm) = masc::sim::plan_scenario(&setup, &sc);
-    let p_calm = calm.evaluations[0].safe_probability.unwrap();
+    let p_calm = calm.evaluations[0].sample_safe_share.unwrap();
     setup.vertical_air_sigma_mps = 2.0;
     let (_, rough) = masc::sim::plan_scenario(&setup, &sc);
-    let p_rough = rough.evaluations[0].safe_probability.unwrap();
+    let p_rough = rough.evaluations[0].sample_safe_share.unwrap();
     println!(
         "{}: p_safe {p_calm} in still air, {p_rough} at σ 2 m/s",
         calm.evaluations[0].site

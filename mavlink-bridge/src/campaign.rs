@@ -125,6 +125,9 @@ pub struct CaseResult {
     /// The planner's estimated probability of a safe landing on the site
     /// chosen at the failure (`None` with a single wind sample).
     pub predicted_safe_probability: Option<f64>,
+    /// The share of its sample flights that landed safely, before the
+    /// calibration (what [`fit_calibration`] fits).
+    pub predicted_sample_share: Option<f64>,
     pub intended: Option<String>,
     pub outcome: Outcome,
     pub site: Option<String>,
@@ -327,6 +330,7 @@ fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
     let sel = run.events.iter().find(|e| e.event == "site_selected");
     let chosen_feasible = sel.is_some_and(|e| e.detail["feasible"] == true);
     let predicted_safe_probability = sel.and_then(|e| e.detail["safe_probability"].as_f64());
+    let predicted_sample_share = sel.and_then(|e| e.detail["sample_safe_share"].as_f64());
     let any_feasible = sel.is_some_and(|e| {
         e.detail["sites"]
             .as_array()
@@ -400,6 +404,7 @@ fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
         feasible_within_wind_limits,
         chosen_feasible,
         predicted_safe_probability,
+        predicted_sample_share,
         intended,
         outcome: run.report.outcome,
         site,
@@ -576,6 +581,142 @@ fn reliability(cases: &[CaseResult]) -> String {
     }
     s.push('\n');
     s
+}
+
+/// Pseudo-flights each share's flown rate is shrunk towards the share
+/// with, so that a share few cases had stays near itself.
+const CALIBRATION_PRIOR_CASES: f64 = 2.0;
+
+/// One point of a fitted calibration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CalibrationPoint {
+    pub share: f64,
+    pub cases: usize,
+    pub flown_safe: usize,
+    /// The probability the share maps to.
+    pub probability: f64,
+}
+
+/// The calibration (`masc::planner::calibration`) flights support: for
+/// each sample share the planner gave the chosen site (`(share, safe)`, one
+/// per flight), the flown safe rate, shrunk towards the share by
+/// [`CALIBRATION_PRIOR_CASES`] and made monotone by pooling adjacent
+/// violators (isotonic regression), with the ends 0 and 1 added where no
+/// flight had them (1 at the highest rate fitted: no evidence of more).
+pub fn fit_calibration(flights: &[(f64, bool)]) -> Vec<CalibrationPoint> {
+    let mut shares: Vec<f64> = flights
+        .iter()
+        .map(|f| f.0)
+        .filter(|s| (0.0..=1.0).contains(s))
+        .collect();
+    shares.sort_by(f64::total_cmp);
+    shares.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
+    // (points, pooled weight, pooled value) blocks, merged while they fall.
+    let mut blocks: Vec<(Vec<CalibrationPoint>, f64, f64)> = Vec::new();
+    for share in shares {
+        let mine: Vec<bool> = flights
+            .iter()
+            .filter(|f| (f.0 - share).abs() < 1e-9)
+            .map(|f| f.1)
+            .collect();
+        let safe = mine.iter().filter(|s| **s).count();
+        let w = mine.len() as f64 + CALIBRATION_PRIOR_CASES;
+        let v = (safe as f64 + CALIBRATION_PRIOR_CASES * share) / w;
+        let point = CalibrationPoint {
+            share,
+            cases: mine.len(),
+            flown_safe: safe,
+            probability: v,
+        };
+        blocks.push((vec![point], w, v));
+        while blocks.len() > 1 && blocks[blocks.len() - 2].2 > blocks[blocks.len() - 1].2 {
+            let (pts, w2, v2) = blocks.pop().expect("two blocks");
+            let last = blocks.last_mut().expect("two blocks");
+            last.2 = (last.1 * last.2 + w2 * v2) / (last.1 + w2);
+            last.1 += w2;
+            last.0.extend(pts);
+        }
+    }
+    let mut points: Vec<CalibrationPoint> = blocks
+        .into_iter()
+        .flat_map(|(pts, _, v)| {
+            pts.into_iter().map(move |p| CalibrationPoint {
+                probability: v,
+                ..p
+            })
+        })
+        .collect();
+    if points.first().is_none_or(|p| p.share > 0.0) {
+        points.insert(
+            0,
+            CalibrationPoint {
+                share: 0.0,
+                cases: 0,
+                flown_safe: 0,
+                probability: 0.0,
+            },
+        );
+    }
+    let top = points.last().map_or(1.0, |p| p.probability);
+    if points.last().is_some_and(|p| p.share < 1.0) {
+        points.push(CalibrationPoint {
+            share: 1.0,
+            cases: 0,
+            flown_safe: 0,
+            probability: top,
+        });
+    }
+    points
+}
+
+/// A fitted calibration as a table and as the two `[planner]` lines of a
+/// parameter file.
+pub fn calibration_text(points: &[CalibrationPoint]) -> String {
+    let mut s =
+        String::from("| sample share | cases | flown safe | probability |\n|---|---|---|---|\n");
+    for p in points {
+        let flown = if p.cases == 0 {
+            "—".to_string()
+        } else {
+            pct(p.flown_safe as f64 / p.cases as f64)
+        };
+        let _ = writeln!(
+            s,
+            "| {:.3} | {} | {flown} | {:.2} |",
+            p.share, p.cases, p.probability
+        );
+    }
+    let list = |f: &dyn Fn(&CalibrationPoint) -> f64| {
+        points
+            .iter()
+            .map(|p| format!("{:.3}", f(p)))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let _ = writeln!(
+        s,
+        "\n```toml\ncalibration_share = [{}]\ncalibration_probability = [{}]\n```\n",
+        list(&|p| p.share),
+        list(&|p| p.probability)
+    );
+    s
+}
+
+/// The (share, safe) pairs of a campaign's `results.json` (a campaign
+/// flown before the share was recorded has the probability uncalibrated:
+/// it is the share).
+pub fn calibration_flights(results_json: &str) -> Result<Vec<(f64, bool)>, String> {
+    let v: serde_json::Value = serde_json::from_str(results_json).map_err(|e| e.to_string())?;
+    let cases = v.as_array().ok_or("results.json is not a list of cases")?;
+    Ok(cases
+        .iter()
+        .filter_map(|c| {
+            let share = c["predicted_sample_share"]
+                .as_f64()
+                .or_else(|| c["predicted_safe_probability"].as_f64())?;
+            Some((share, c["safe"].as_bool()?))
+        })
+        .collect())
 }
 
 /// The touchdown height error's mean and standard deviation per
@@ -929,6 +1070,14 @@ fn summary(args: &CampaignArgs, r: &[CaseResult], wall_s: f64) -> String {
     s.push_str(&by_weather(&reachable));
     let _ = writeln!(s, "**Reliability of the verdict** (every case with an estimate: the probability of a safe landing the planner gave the site chosen at the failure, by decile, against the flown safe rate):\n");
     s.push_str(&reliability(r));
+    let flights: Vec<(f64, bool)> = r
+        .iter()
+        .filter_map(|c| Some((c.predicted_sample_share?, c.safe)))
+        .collect();
+    if !flights.is_empty() {
+        let _ = writeln!(s, "**Calibration these flights support** (`planner.calibration_share` / `calibration_probability`: the flown safe rate by the share of the sample flights that landed safely; pool campaigns with `masc-campaign --fit-calibration DIR …`):\n");
+        s.push_str(&calibration_text(&fit_calibration(&flights)));
+    }
     let switched = reachable.iter().filter(|c| c.switches > 0).count();
     let _ = writeln!(s, "**Site switches** (cases feasible at the failure; {switched} of {} switched at least once, {} switches in all):\n", reachable.len(), reachable.iter().map(|c| c.switches).sum::<usize>());
     s.push_str(&switches_by_turbulence(&reachable));

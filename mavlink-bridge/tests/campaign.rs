@@ -159,3 +159,57 @@ fn a_seeded_campaign_flies_summarises_and_plots() {
         );
     }
 }
+
+#[test]
+fn the_calibration_fitted_to_flights_is_their_safe_rate_made_monotone() {
+    // Given flights at three shares, the middle one flying worse than the
+    // lower (noise, or a model that ranks them wrong),
+    let mut flights = Vec::new();
+    let mut add = |share: f64, n: usize, safe: usize| {
+        flights.extend((0..n).map(|i| (share, i < safe)));
+    };
+    add(0.25, 20, 12); // 60 %
+    add(0.5, 20, 10); // 50 %
+    add(0.75, 40, 38); // 95 %
+                       // when the calibration is fitted,
+    let fit = campaign::fit_calibration(&flights);
+    let at = |s: f64| fit.iter().find(|p| (p.share - s).abs() < 1e-9).unwrap();
+    // then each share maps to its flown rate shrunk by two pseudo-flights
+    // towards itself, (0.75: (38 + 1.5) / 42 = 0.940),
+    assert!((at(0.75).probability - 39.5 / 42.0).abs() < 1e-12);
+    assert_eq!((at(0.75).cases, at(0.75).flown_safe), (40, 38));
+    // the two that fall are pooled into one value (weighted: (12.5 + 11) / 44),
+    let pooled = (12.0 + 0.5 + 10.0 + 1.0) / 44.0;
+    assert!((at(0.25).probability - pooled).abs() < 1e-12);
+    assert!((at(0.5).probability - pooled).abs() < 1e-12);
+    // the ends no flight had are added (0 at 0, the top rate at 1),
+    assert_eq!(fit.first().unwrap().share, 0.0);
+    assert_eq!(fit.first().unwrap().probability, 0.0);
+    assert_eq!(fit.last().unwrap().share, 1.0);
+    assert_eq!(fit.last().unwrap().probability, at(0.75).probability);
+    // and the daemon accepts what it prints.
+    let text = campaign::calibration_text(&fit);
+    let list = |key: &str| -> Vec<f64> {
+        let line = text.lines().find(|l| l.starts_with(key)).unwrap();
+        let inner = line.split_once('[').unwrap().1.trim_end_matches(']');
+        inner
+            .split(',')
+            .map(|x| x.trim().parse().unwrap())
+            .collect()
+    };
+    let c = masc::planner::calibration::Calibration::new(
+        list("calibration_share"),
+        list("calibration_probability"),
+    )
+    .expect("a valid calibration");
+    assert!((c.probability(0.75) - at(0.75).probability).abs() < 1e-3);
+    // A campaign's results.json is read back the same way (the share, or
+    // the uncalibrated probability of a campaign flown before it was kept).
+    let read = campaign::calibration_flights(
+        r#"[{"predicted_sample_share": 0.5, "predicted_safe_probability": 0.61, "safe": true},
+            {"predicted_safe_probability": 0.25, "safe": false},
+            {"predicted_safe_probability": null, "safe": true}]"#,
+    )
+    .unwrap();
+    assert_eq!(read, vec![(0.5, true), (0.25, false)]);
+}

@@ -19,6 +19,22 @@
 //!   error: the approach begins when the height is right);
 //! - a site left before may be taken back once it has been feasible in
 //!   [`DecisionRules::take_back_after_replans`] re-plans running;
+//! - a site is switched to only when it is clearly better, not on the
+//!   same noise: feasible in [`DecisionRules::switch_to_after_replans`]
+//!   re-plans running, and, when the flown site is infeasible on its
+//!   estimated probability of a safe landing alone, with one at least
+//!   [`DecisionRules::switch_probability_gain`] above it (a decisive
+//!   verdict waives both). A nominal verdict (a thin margin, the crab) is
+//!   not weighed against probabilities: on the built-in plant those
+//!   switches landed. Why: on JSBSim (seed 21
+//!   and 22, development) the switches that remained after the persistence
+//!   rule were mostly pairs of sites whose verdicts flickered in turn —
+//!   "lands safely in only 38 % of the wind samples" against a threshold of
+//!   50 %, an estimate from 8 samples (steps of 12.5 points, a standard
+//!   error of 18 at one half), or ±11° of crab on a runway and on its
+//!   reverse, which have the same crosswind — up to six switches in one
+//!   glide, and the cases that switched landed safely 56–76 % of the time
+//!   against 86–90 % for those that did not;
 //! - a site that has been feasible while flown is never given up for a
 //!   nearest miss unless its own verdict is decisive (the miss above): a
 //!   soft verdict (a thin margin, a share of the wind samples, the crab) on
@@ -30,6 +46,11 @@ pub struct DecisionRules {
     pub abandon_after_replans: u32,
     pub abandon_at_once_miss_m: f64,
     pub take_back_after_replans: u32,
+    /// Any other site is switched to once feasible this many re-plans running.
+    pub switch_to_after_replans: u32,
+    /// ... and only when its estimated probability of a safe landing is at
+    /// least this much above the flown site's (when both have one), 0–1.
+    pub switch_probability_gain: f64,
     /// With no site feasible, another infeasible one is taken only if it
     /// misses by this much less, m.
     pub nearest_miss_hysteresis_m: f64,
@@ -43,6 +64,11 @@ pub struct Verdict {
     pub miss_m: f64,
     /// Why not feasible, for the messages.
     pub reason: Option<String>,
+    /// The estimated probability of a safe landing, when the planner has one.
+    pub safe_probability: Option<f64>,
+    /// Infeasible on that probability alone: the nominal landing meets
+    /// every criterion.
+    pub on_probability: bool,
 }
 
 /// The loiter over the site flown, when the aircraft is in it.
@@ -166,14 +192,30 @@ impl SiteDecisions {
             format!("{run} re-plans running")
         };
         let tracks = &self.tracks;
-        let take_back = self.rules.take_back_after_replans;
-        let eligible = |i: usize| {
-            i != flown
-                && verdicts.get(i).is_some_and(|v| v.feasible)
-                && tracks
-                    .get(i)
-                    .is_some_and(|t| !t.abandoned || t.feasible_run >= take_back)
+        let rules = self.rules;
+        let feasible_other = |i: usize| i != flown && verdicts.get(i).is_some_and(|v| v.feasible);
+        // Clearly better: robustly feasible, and more likely to land safely
+        // by the gain (a decisive verdict against the flown site waives it).
+        let clearly_better = |i: usize| {
+            let Some(t) = tracks.get(i) else {
+                return false;
+            };
+            let runs = if t.abandoned {
+                rules
+                    .take_back_after_replans
+                    .max(rules.switch_to_after_replans)
+            } else {
+                rules.switch_to_after_replans
+            };
+            let gain = match (verdicts[i].safe_probability, v.safe_probability) {
+                (Some(p_to), Some(p_flown)) if v.on_probability => {
+                    p_to >= p_flown + rules.switch_probability_gain
+                }
+                _ => true,
+            };
+            decisive || (t.feasible_run >= runs && gain)
         };
+        let eligible = |i: usize| feasible_other(i) && clearly_better(i);
         if let Some(to) = best_feasible(&eligible).filter(|&i| eligible(i)) {
             let taken_back = self.tracks[to].abandoned;
             let how = if taken_back {
@@ -191,6 +233,18 @@ impl SiteDecisions {
                 format!("{}: {reason} ({persistence}); {how}", name(flown)),
                 taken_back,
             );
+        }
+        // Another site is feasible, but not yet clearly better: the flown
+        // one is kept, not traded for a nearest miss.
+        if let Some(other) = (0..verdicts.len()).find(|&i| feasible_other(i)) {
+            return Decision::Stay {
+                why: Some(format!(
+                    "keeping {}: {reason} ({persistence}); {} feasible, not clearly better ({})",
+                    name(flown),
+                    name(other),
+                    self.not_better_why(other, v, verdicts)
+                )),
+            };
         }
         // No other site is feasible. A site that landed while flown keeps
         // its nominal landing unless its own verdict is decisive.
@@ -236,6 +290,23 @@ impl SiteDecisions {
         }
     }
 
+    /// Why feasible site `other` is not switched to, for the messages.
+    fn not_better_why(&self, other: usize, flown: &Verdict, verdicts: &[Verdict]) -> String {
+        let runs = self.tracks.get(other).map_or(0, |t| t.feasible_run);
+        match (verdicts[other].safe_probability, flown.safe_probability) {
+            (Some(p_to), Some(p_flown))
+                if flown.on_probability && p_to < p_flown + self.rules.switch_probability_gain =>
+            {
+                format!(
+                    "a safe landing {:.0} % against {:.0} %",
+                    100.0 * p_to,
+                    100.0 * p_flown
+                )
+            }
+            _ => format!("feasible {runs} re-plans running"),
+        }
+    }
+
     fn switch(&mut self, from: usize, to: usize, why: String, taken_back: bool) -> Decision {
         self.tracks[from].abandoned = true;
         let t = &mut self.tracks[to];
@@ -257,6 +328,8 @@ mod tests {
         abandon_after_replans: 3,
         abandon_at_once_miss_m: 300.0,
         take_back_after_replans: 3,
+        switch_to_after_replans: 1,
+        switch_probability_gain: 0.0,
         nearest_miss_hysteresis_m: 20.0,
     };
 
@@ -265,6 +338,8 @@ mod tests {
             feasible: true,
             miss_m: 0.0,
             reason: None,
+            safe_probability: None,
+            on_probability: false,
         }
     }
 
@@ -273,6 +348,8 @@ mod tests {
             feasible: false,
             miss_m,
             reason: Some(reason.into()),
+            safe_probability: None,
+            on_probability: false,
         }
     }
 
@@ -323,6 +400,95 @@ mod tests {
                 assert!(why.contains("3 re-plans running"), "{why}");
                 assert!(why.contains("38 %"), "{why}");
             }
+            other => panic!("{other:?}"),
+        }
+    }
+
+    /// [`RULES`] with the clearly-better rule of the shipped parameters.
+    const CLEARLY_BETTER: DecisionRules = DecisionRules {
+        switch_to_after_replans: 2,
+        switch_probability_gain: 0.2,
+        ..RULES
+    };
+
+    fn with_p(mut v: Verdict, p: f64) -> Verdict {
+        v.safe_probability = Some(p);
+        v
+    }
+
+    #[test]
+    fn a_site_feasible_only_now_and_then_is_not_switched_to() {
+        // Given site 1 flown and infeasible for good (a thin margin), and
+        // site 0 feasible only on every other re-plan,
+        let thin = no(10.0, "arrival margin 40 m below the minimum 50 m");
+        let mut d = SiteDecisions::new(CLEARLY_BETTER, &[thin.clone(), ok()], 1);
+        // when it flickers for a minute,
+        for k in 0..12 {
+            let other = if k % 2 == 0 { ok() } else { thin.clone() };
+            // then site 1 is kept, and its reason said,
+            match replan(&mut d, 1, &[other, thin.clone()]) {
+                Decision::Stay { why } => assert!(why.is_some(), "re-plan {k}"),
+                other => panic!("re-plan {k}: {other:?}"),
+            }
+        }
+        // and once site 0 has been feasible two re-plans running, it is taken.
+        assert!(matches!(
+            replan(&mut d, 1, &[ok(), thin.clone()]),
+            Decision::Stay { .. }
+        ));
+        assert!(matches!(
+            replan(&mut d, 1, &[ok(), thin.clone()]),
+            Decision::Switch { to: 0, .. }
+        ));
+    }
+
+    #[test]
+    fn a_site_no_more_likely_to_land_safely_is_not_switched_to() {
+        // Given site 1 flown with 3 of 8 wind samples landing safely (below
+        // the threshold for re-plan after re-plan), and site 0 feasible
+        // with 4 of 8,
+        let soft = Verdict {
+            on_probability: true,
+            ..with_p(
+                no(31.0, "lands safely in only 38 % of the wind samples"),
+                0.375,
+            )
+        };
+        let half = with_p(ok(), 0.5);
+        let mut d = SiteDecisions::new(CLEARLY_BETTER, &[half.clone(), soft.clone()], 1);
+        // when the re-plans go on saying so,
+        for k in 0..6 {
+            // then site 1 is kept, the message naming both estimates: one
+            // sample more is no evidence of a better site;
+            match replan(&mut d, 1, &[half.clone(), soft.clone()]) {
+                Decision::Stay { why: Some(why) } => {
+                    assert!(k == 0 || why.contains("50 % against 38 %"), "{why}")
+                }
+                other => panic!("re-plan {k}: {other:?}"),
+            }
+        }
+        // but a site with 5 of 8 (0.625, the gain 0.2 above) is taken,
+        let better = with_p(ok(), 0.625);
+        let _ = replan(&mut d, 1, &[better.clone(), soft.clone()]);
+        match replan(&mut d, 1, &[better, soft.clone()]) {
+            Decision::Switch { to: 0, why, .. } => assert!(why.contains("38 %"), "{why}"),
+            other => panic!("{other:?}"),
+        }
+        // A nominal verdict (the crab) is not weighed against probabilities:
+        // a robustly feasible site less likely to land is taken.
+        let crab = with_p(no(11.0, "crosswind: +11° of crab at touchdown"), 0.875);
+        let mut d = SiteDecisions::new(CLEARLY_BETTER, &[half.clone(), crab.clone()], 1);
+        let _ = replan(&mut d, 1, &[half.clone(), crab.clone()]);
+        assert!(matches!(
+            replan(&mut d, 1, &[half.clone(), crab]),
+            Decision::Switch { to: 0, .. }
+        ));
+        // And a decisive verdict leaves at once for any feasible site, even
+        // one feasible for the first time and less likely to land.
+        let mut d = SiteDecisions::new(CLEARLY_BETTER, &[soft.clone(), with_p(ok(), 0.9)], 1);
+        let short = with_p(no(850.0, "lands short by 800 m"), 0.9);
+        match replan(&mut d, 1, &[half, short]) {
+            Decision::Switch { to: 0, why, .. } => assert!(why.contains("decisive"), "{why}"),
             other => panic!("{other:?}"),
         }
     }

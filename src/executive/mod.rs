@@ -544,7 +544,7 @@ impl Executive {
             .plan
             .evaluations
             .iter()
-            .map(|e| json!({ "site": e.site, "feasible": e.feasible, "landing_time_s": e.landing_time_s, "arrival_margin_m": e.arrival_margin_m, "reason": e.reason, "safe_probability": e.safe_probability, "tailwind_kts": e.tailwind_kts, "crosswind_kts": e.crosswind_kts, "within_wind_limits": e.within_wind_limits }))
+            .map(|e| json!({ "site": e.site, "feasible": e.feasible, "landing_time_s": e.landing_time_s, "arrival_margin_m": e.arrival_margin_m, "reason": e.reason, "safe_probability": e.safe_probability, "sample_safe_share": e.sample_safe_share, "tailwind_kts": e.tailwind_kts, "crosswind_kts": e.crosswind_kts, "within_wind_limits": e.within_wind_limits }))
             .collect();
         match self.stage {
             Stage::Planning => {
@@ -564,6 +564,7 @@ impl Executive {
                         "site": e.site,
                         "feasible": e.feasible,
                         "safe_probability": e.safe_probability,
+                        "sample_safe_share": e.sample_safe_share,
                         "why": why,
                         "predicted_landing_time_s": e.landing_time_s,
                         "predicted_touchdown_t_s": e.landing_time_s.map(|t| t + r.start.t_s),
@@ -690,6 +691,8 @@ impl Executive {
             abandon_after_replans: self.cfg.abandon_after_replans,
             abandon_at_once_miss_m: self.cfg.abandon_at_once_miss_m,
             take_back_after_replans: self.cfg.take_back_after_replans,
+            switch_to_after_replans: self.cfg.switch_to_after_replans,
+            switch_probability_gain: self.cfg.switch_probability_gain,
             nearest_miss_hysteresis_m: SWITCH_HYSTERESIS_M,
         };
         let verdicts = evals
@@ -698,6 +701,11 @@ impl Executive {
                 feasible: e.feasible,
                 miss_m: miss_m(e, min_margin),
                 reason: e.reason.clone(),
+                safe_probability: e.safe_probability,
+                on_probability: matches!(
+                    e.infeasible,
+                    Some(crate::planner::Infeasible::NotRobust { .. })
+                ),
             })
             .collect();
         (rules, verdicts)
@@ -1274,7 +1282,9 @@ fn miss_m(e: &SiteEvaluation, min_margin_m: f64) -> f64 {
         // A crabbed touchdown is survivable: ranked like a thin margin.
         Some(I::CrosswindTooStrong { crab_deg }) => crab_deg.abs(),
         // Lands in the estimate, not in every sample around it.
-        Some(I::NotRobust { safe_probability }) => min_margin_m * (1.0 - safe_probability),
+        Some(I::NotRobust {
+            safe_probability, ..
+        }) => min_margin_m * (1.0 - safe_probability),
         Some(I::EnvelopeViolated { .. }) | Some(I::Timeout { .. }) => f64::INFINITY,
     }
 }

@@ -161,6 +161,10 @@ pub struct PlannerParams {
     pub selection: SiteSelection,
     pub wind_samples: u32,
     pub min_safe_probability: f64,
+    /// The calibration of the safe-landing estimate (`planner::calibration`):
+    /// sample shares (0 to 1, rising) and the probabilities they map to.
+    pub calibration_share: Vec<f64>,
+    pub calibration_probability: Vec<f64>,
     pub vertical_air_per_roughness: f64,
     pub vertical_air_min_mps: f64,
     /// The final's slope margin is at least this many σ of the vertical air
@@ -219,6 +223,12 @@ pub struct ExecutiveParams {
     pub abandon_at_once_miss_m: f64,
     /// A site left earlier is taken again once feasible this many re-plans running.
     pub take_back_after_replans: u32,
+    /// Any other site is switched to only once feasible this many re-plans
+    /// running (`executive::decision`).
+    pub switch_to_after_replans: u32,
+    /// ... and, against a site infeasible on its estimated probability of a
+    /// safe landing alone, with one at least this much higher.
+    pub switch_probability_gain: f64,
 }
 
 /// Candidate sites kept on the autopilot: its rally points, downloaded
@@ -693,6 +703,19 @@ impl DaemonParams {
             0.0,
             1.0,
         );
+        if let Err(reason) = crate::planner::calibration::Calibration::new(
+            p.calibration_share.clone(),
+            p.calibration_probability.clone(),
+        ) {
+            c.invalid(
+                "planner.calibration_probability",
+                format!(
+                    "{:?} at shares {:?}",
+                    p.calibration_probability, p.calibration_share
+                ),
+                reason,
+            );
+        }
         c.range(
             "planner.vertical_air_per_roughness",
             p.vertical_air_per_roughness,
@@ -823,6 +846,20 @@ impl DaemonParams {
             "",
             1,
             20,
+        );
+        c.range_int(
+            "executive.switch_to_after_replans",
+            x.switch_to_after_replans.into(),
+            "",
+            1,
+            20,
+        );
+        c.range(
+            "executive.switch_probability_gain",
+            x.switch_probability_gain,
+            "",
+            0.0,
+            1.0,
         );
         let r = &self.sites;
         c.range("sites.rally_refresh_s", r.rally_refresh_s, "s", 2.0, 3600.0);

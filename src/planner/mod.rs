@@ -3,6 +3,7 @@
 //! online, judge each landing, rank the feasible ones (the paper's
 //! Algorithm 1). Also the reachable footprint, for display.
 
+pub mod calibration;
 pub mod setup;
 
 use std::time::Instant;
@@ -444,6 +445,9 @@ pub enum Infeasible {
     /// landing is below `planner.min_safe_probability`.
     NotRobust {
         safe_probability: f64,
+        /// The share of the sample flights that landed safely, which the
+        /// calibration made that probability of.
+        sample_share: f64,
     },
     Timeout {
         after_s: f64,
@@ -461,10 +465,14 @@ impl std::fmt::Display for Infeasible {
                 write!(f, "cannot align: {cross_m:+.0} m off the centreline")
             }
             Infeasible::EnvelopeViolated { what } => write!(f, "envelope violated: {what}"),
-            Infeasible::NotRobust { safe_probability } => write!(
+            Infeasible::NotRobust {
+                safe_probability,
+                sample_share,
+            } => write!(
                 f,
-                "lands safely in only {:.0} % of the wind samples",
-                100.0 * safe_probability
+                "a safe landing only {:.0} % likely ({:.0} % of the wind samples)",
+                100.0 * safe_probability,
+                100.0 * sample_share
             ),
             Infeasible::CrosswindTooStrong { crab_deg } => {
                 write!(f, "crosswind: {crab_deg:+.0}° of crab at touchdown")
@@ -657,8 +665,12 @@ pub struct SiteEvaluation {
     pub touchdown: Option<Touchdown>,
     /// The estimated probability of a safe landing: the share of the
     /// flights in the wind and vertical-air samples around the estimate
-    /// that land on the runway within the envelope (`None` with one sample).
+    /// that land on the runway within the envelope (`sample_safe_share`),
+    /// through the calibration (`planner::calibration`); `None` with one
+    /// sample.
     pub safe_probability: Option<f64>,
+    /// That share itself, before the calibration.
+    pub sample_safe_share: Option<f64>,
     /// The downwind trim the fast-time flight was flown with (see
     /// [`trimmed_flight`]); the glide flown online takes it over.
     pub downwind_trim_m: f64,
@@ -871,7 +883,7 @@ pub fn evaluate_from(
         .unwrap_or_else(|| Pattern::fresh(setup, start, c.runway, wind));
     let (pattern, flight) = trimmed_flight(setup, start, pattern, wind);
     let verdict = judge(setup, &flight, &c.runway);
-    let safe_probability = (setup.wind_samples > 1).then(|| {
+    let sample_safe_share = (setup.wind_samples > 1).then(|| {
         let mut sampler = setup.clone();
         sampler.step_s = setup.step_s * SAMPLE_STEP_FACTOR;
         // Below the height the pattern's base and final begin at, a
@@ -902,14 +914,16 @@ pub fn evaluate_from(
             .count();
         ok as f64 / setup.wind_samples as f64
     });
+    let safe_probability = sample_safe_share.map(|share| setup.calibration.probability(share));
     // Feasible: the nominal flight lands within every planning criterion,
     // and the estimated probability of a safe landing — the share of the
     // flights in the wind and vertical-air samples around the estimate that
     // land on the runway within the envelope — reaches the minimum (the
     // estimate is not the air the aircraft will meet on the way down).
-    let verdict = match (verdict, safe_probability) {
-        (None, Some(p)) if p < setup.min_safe_probability => Some(Infeasible::NotRobust {
+    let verdict = match (verdict, safe_probability.zip(sample_safe_share)) {
+        (None, Some((p, share))) if p < setup.min_safe_probability => Some(Infeasible::NotRobust {
             safe_probability: p,
+            sample_share: share,
         }),
         (v, _) => v,
     };
@@ -928,6 +942,7 @@ pub fn evaluate_from(
         arrival_margin_m: flight.margin_m,
         touchdown: flight.touchdown,
         safe_probability,
+        sample_safe_share,
         downwind_trim_m: pattern.guidance.downwind_trim_m(),
         compute_time_s: t0.elapsed().as_secs_f64(),
         flight,

@@ -42,6 +42,8 @@ pub struct Setup {
     /// A site is feasible only if its estimated probability of a safe
     /// landing (`SiteEvaluation::safe_probability`) is at least this.
     pub min_safe_probability: f64,
+    /// The share of safe sample flights to that probability.
+    pub calibration: super::calibration::Calibration,
     /// σ of the vertical air the samples meet on the base and the final,
     /// m/s (0: still air; set by [`Setup::with_vertical_air`]).
     pub vertical_air_sigma_mps: f64,
@@ -131,6 +133,11 @@ impl Setup {
             record_every_s: 1.0,
             min_airspeed_frac_of_stall: MIN_AIRSPEED_OVER_STALL,
             min_safe_probability: p.planner.min_safe_probability,
+            calibration: super::calibration::Calibration::new(
+                p.planner.calibration_share.clone(),
+                p.planner.calibration_probability.clone(),
+            )
+            .unwrap_or_else(|_| super::calibration::Calibration::identity()),
             vertical_air_sigma_mps: 0.0,
             crab_max_rad: profile.touchdown.crab_max_deg.to_radians(),
             runway_wind: RunwayWindRule {

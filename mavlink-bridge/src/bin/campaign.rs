@@ -71,10 +71,41 @@ struct Args {
     /// report the detection latency only.
     #[arg(long)]
     detection_only: bool,
+    /// Fly nothing: fit the calibration of the safe-landing estimate
+    /// (`planner.calibration_share` / `calibration_probability`) to these
+    /// campaigns' results.json (repeatable: campaign directories).
+    #[arg(long = "fit-calibration", value_name = "DIR")]
+    fit_calibration: Vec<PathBuf>,
 }
 
 fn main() -> ExitCode {
     let a = Args::parse();
+    if !a.fit_calibration.is_empty() {
+        let mut flights = Vec::new();
+        for dir in &a.fit_calibration {
+            let path = dir.join("results.json");
+            let read = std::fs::read_to_string(&path)
+                .map_err(|e| e.to_string())
+                .and_then(|t| campaign::calibration_flights(&t));
+            match read {
+                Ok(f) => flights.extend(f),
+                Err(e) => {
+                    eprintln!("error: {}: {e}", path.display());
+                    return ExitCode::FAILURE;
+                }
+            }
+        }
+        println!(
+            "{} flights from {} campaigns\n",
+            flights.len(),
+            a.fit_calibration.len()
+        );
+        print!(
+            "{}",
+            campaign::calibration_text(&campaign::fit_calibration(&flights))
+        );
+        return ExitCode::SUCCESS;
+    }
     let backend = match a.sim {
         Sim::Builtin => Backend::Builtin,
         Sim::Jsbsim => Backend::Jsbsim {
