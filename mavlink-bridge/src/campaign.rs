@@ -140,6 +140,11 @@ pub struct CaseResult {
     /// [`judge::touchdown_height_error_m`]); `None` further than
     /// [`HEIGHT_ERROR_AXIS_M`] from that runway's centreline.
     pub touchdown_height_error_m: Option<f64>,
+    /// The energy above the final's path where the final began and where
+    /// its S-turns stopped, m (the daemon's `approach_leg` events; `None`
+    /// for an approach that did not reach them).
+    pub final_energy_above_path_m: Option<f64>,
+    pub short_final_energy_above_path_m: Option<f64>,
     /// The ground-level wind (shear included) at the runway landed on, else
     /// the one intended, kt: tailwind (negative: headwind) and crosswind.
     pub ground_tailwind_kts: Option<f64>,
@@ -414,6 +419,8 @@ fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
         sink_mps: td.as_ref().map(|t| t.sink_mps),
         touchdown_bank_deg: td.as_ref().map(|t| t.bank_deg),
         touchdown_height_error_m: height_error_m,
+        final_energy_above_path_m: approach_energy_m(&run.events, "final"),
+        short_final_energy_above_path_m: approach_energy_m(&run.events, "short_final"),
         ground_tailwind_kts: tailwind_kts,
         ground_crosswind_kts: crosswind_kts,
         min_airspeed_over_stall: run.report.min_airspeed_mps / stall,
@@ -431,6 +438,64 @@ fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
         precise: precise.holds,
         why_not_precise: precise.reasons(),
     })
+}
+
+/// The energy above the final's path at the last `approach_leg` mark
+/// named `leg` (the last: a switch flies a new approach).
+fn approach_energy_m(events: &[masc::daemon::Event], leg: &str) -> Option<f64> {
+    events
+        .iter()
+        .rev()
+        .find(|e| e.event == "approach_leg" && e.detail["leg"] == leg)
+        .and_then(|e| e.detail["energy_above_path_m"].as_f64())
+}
+
+/// Where the miss was made: the energy above the final's path where the
+/// final began and where its S-turns stopped, and the touchdown height
+/// error, by verdict (median and the 10th–90th percentiles, m).
+fn approach_energy(cases: &[&CaseResult]) -> String {
+    let mut s = String::from(
+        "| cases | n | final begins | S-turns stop | touchdown height error |\n|---|---|---|---|---|\n",
+    );
+    let spread = |v: Vec<f64>| -> String {
+        let mut v: Vec<f64> = v.into_iter().filter(|x| x.is_finite()).collect();
+        if v.len() < 3 {
+            return "—".into();
+        }
+        v.sort_by(f64::total_cmp);
+        let q = |f: f64| v[((v.len() - 1) as f64 * f).round() as usize];
+        format!("{:+.0} ({:+.0}…{:+.0}) m", q(0.5), q(0.1), q(0.9))
+    };
+    let groups: [(&str, &dyn Fn(&CaseResult) -> bool); 3] = [
+        ("precise", &|c| c.precise),
+        ("safe, not precise", &|c| c.safe && !c.precise),
+        ("not safe", &|c| !c.safe),
+    ];
+    for (name, keep) in groups {
+        let g: Vec<&CaseResult> = cases.iter().copied().filter(|c| keep(c)).collect();
+        let _ = writeln!(
+            s,
+            "| {name} | {} | {} | {} | {} |",
+            g.len(),
+            spread(
+                g.iter()
+                    .filter_map(|c| c.final_energy_above_path_m)
+                    .collect()
+            ),
+            spread(
+                g.iter()
+                    .filter_map(|c| c.short_final_energy_above_path_m)
+                    .collect()
+            ),
+            spread(
+                g.iter()
+                    .filter_map(|c| c.touchdown_height_error_m)
+                    .collect()
+            ),
+        );
+    }
+    s.push('\n');
+    s
 }
 
 /// The turbulence bins of the summary's per-turbulence tables: name and
@@ -1083,6 +1148,8 @@ fn summary(args: &CampaignArgs, r: &[CaseResult], wall_s: f64) -> String {
     s.push_str(&switches_by_turbulence(&reachable));
     let _ = writeln!(s, "**Touchdown height error** (the miss along the intended runway from its aimed point, divided by the glide ratio: the height the aircraft had too much (+) or too little; touchdowns within 150 m of that runway's centreline, on it or short or long of it):\n");
     s.push_str(&height_error_by_turbulence(&reachable));
+    let _ = writeln!(s, "**Where the miss was made** (cases feasible at the failure, inside the envelope: the energy above the final's path — the one its S-turns and speed hold — where the final began and where the S-turns stopped, from the `approach_leg` events; median and 10th–90th percentiles; + is high):\n");
+    s.push_str(&approach_energy(&inside));
     let _ = writeln!(
         s,
         "**Why not safe** (cases feasible at the failure; a case may fail several criteria):\n"

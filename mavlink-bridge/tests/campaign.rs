@@ -47,6 +47,16 @@ fn a_seeded_campaign_flies_summarises_and_plots() {
             && summary.contains("Wilson"),
         "{summary}"
     );
+    // Where the miss was made: the approach's energy against its path at
+    // the final and where the S-turns stop, for the cases that flew them.
+    assert!(summary.contains("**Where the miss was made**"), "{summary}");
+    let flew_final = r
+        .iter()
+        .filter(|c| {
+            c.final_energy_above_path_m.is_some() && c.short_final_energy_above_path_m.is_some()
+        })
+        .count();
+    assert!(flew_final >= 4, "{flew_final} of 8 with both marks");
     // The verdicts agree with what was flown: precise implies safe, safe
     // implies contact on a runway.
     for c in &r {
