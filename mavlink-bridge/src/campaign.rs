@@ -466,12 +466,12 @@ fn approach_energy(cases: &[&CaseResult]) -> String {
         let q = |f: f64| v[((v.len() - 1) as f64 * f).round() as usize];
         format!("{:+.0} ({:+.0}…{:+.0}) m", q(0.5), q(0.1), q(0.9))
     };
-    let groups: [(&str, &dyn Fn(&CaseResult) -> bool); 3] = [
-        ("precise", &|c| c.precise),
-        ("safe, not precise", &|c| c.safe && !c.precise),
-        ("not safe", &|c| !c.safe),
-    ];
-    for (name, keep) in groups {
+    for name in ["precise", "safe, not precise", "not safe"] {
+        let keep = |c: &CaseResult| match name {
+            "precise" => c.precise,
+            "not safe" => !c.safe,
+            _ => c.safe && !c.precise,
+        };
         let g: Vec<&CaseResult> = cases.iter().copied().filter(|c| keep(c)).collect();
         let _ = writeln!(
             s,
