@@ -129,27 +129,27 @@ fn a_value_out_of_range_names_key_value_unit_and_range() {
 
 #[test]
 fn a_calibration_that_falls_or_misses_an_end_is_refused_with_the_point() {
-    // Given the shipped calibration, when its map falls between two shares,
+    // The shipped file with the line of `key` given instead.
     let text = shipped("masc.toml");
-    let line = text
-        .lines()
-        .find(|l| l.starts_with("calibration_probability = "))
-        .expect("the shipped calibration");
-    let falls = text.replace(
-        line,
+    let with = |key: &str, line: &str| {
+        let old = text
+            .lines()
+            .find(|l| l.starts_with(&format!("{key} = ")))
+            .expect("a shipped calibration line");
+        text.replace(old, line)
+    };
+    // Given the shipped calibration, when its map falls between two shares,
+    let falls = with(
+        "calibration_probability",
         "calibration_probability = [0.0, 0.3, 0.2, 0.5, 0.6, 0.7, 0.9, 0.95, 0.95]",
     );
     // then the file is refused naming the key and the point that falls;
     let err = load_daemon(&falls).expect_err("a falling map");
     assert_eq!(err.keys(), vec!["planner.calibration_probability"]);
     assert!(err.to_string().contains("probability 0.2 falls"), "{err}");
-    // and so is a map whose shares stop short of 1 (one point fewer).
-    let share = text
-        .lines()
-        .find(|l| l.starts_with("calibration_share = "))
-        .expect("the shipped shares");
-    let short = text.replace(
-        share,
+    // and so is a map whose shares stop short of 1.
+    let short = with(
+        "calibration_share",
         "calibration_share = [0.0, 0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875, 0.95]",
     );
     let err = load_daemon(&short).expect_err("no share 1");

@@ -241,21 +241,26 @@ mod tests {
         }
     }
 
-    #[test]
-    fn a_balloon_in_the_flare_is_not_a_touchdown() {
-        // Given a live glide in its flare, floating at 37 m/s (touchdown 28),
-        let setup = planner::setup::shipped();
-        let site = Candidate {
+    /// A 30 m wide runway of `length_m` from the origin, heading north.
+    fn northbound(length_m: f64) -> Candidate {
+        Candidate {
             name: "rwy".into(),
             runway: Runway {
                 threshold_ne_m: Vector2::new(0.0, 0.0),
                 height_m: 0.0,
                 heading_rad: 0.0,
-                length_m: 1000.0,
+                length_m,
                 width_m: 30.0,
             },
             cost_s: 0.0,
-        };
+        }
+    }
+
+    #[test]
+    fn a_balloon_in_the_flare_is_not_a_touchdown() {
+        // Given a live glide in its flare, floating at 37 m/s (touchdown 28),
+        let setup = planner::setup::shipped();
+        let site = northbound(1000.0);
         let start = on_final(3.0, 0.0);
         let judged = planner::evaluate(&setup, &start, [0.0, 0.0], &site);
         let mut g = LiveGlide::new(&setup, 0, &judged, &start);
@@ -291,17 +296,7 @@ mod tests {
         // northbound runway, 700 m up (too low for a pattern: straight to
         // the final's start),
         let setup = planner::setup::shipped();
-        let site = Candidate {
-            name: "rwy".into(),
-            runway: Runway {
-                threshold_ne_m: Vector2::new(0.0, 0.0),
-                height_m: 0.0,
-                heading_rad: 0.0,
-                length_m: 1200.0,
-                width_m: 30.0,
-            },
-            cost_s: 0.0,
-        };
+        let site = northbound(1200.0);
         let at = |t_s: f64| GliderState {
             t_s,
             north_m: -6000.0 + 35.0 * t_s,
