@@ -48,8 +48,9 @@ pub struct DecisionRules {
     pub take_back_after_replans: u32,
     /// Any other site is switched to once feasible this many re-plans running.
     pub switch_to_after_replans: u32,
-    /// ... and only when its estimated probability of a safe landing is at
-    /// least this much above the flown site's (when both have one), 0–1.
+    /// ... and, against a flown site infeasible on its estimated probability
+    /// of a safe landing alone, only with one at least this much higher
+    /// (when both have one), 0–1.
     pub switch_probability_gain: f64,
     /// With no site feasible, another infeasible one is taken only if it
     /// misses by this much less, m.
