@@ -153,6 +153,7 @@ fn a_calibration_that_falls_or_misses_an_end_is_refused_with_the_point() {
         "calibration_share = [0.0, 0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875, 0.95]",
     );
     let err = load_daemon(&short).expect_err("no share 1");
+    assert_eq!(err.keys(), vec!["planner.calibration_share"]);
     assert!(err.to_string().contains("end at 1"), "{err}");
 }
 

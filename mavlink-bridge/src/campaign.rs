@@ -453,7 +453,7 @@ fn approach_energy_m(events: &[masc::daemon::Event], leg: &str) -> Option<f64> {
 /// Where the miss was made: the energy above the final's path where the
 /// final began and where its S-turns stopped, and the touchdown height
 /// error, by verdict (median and the 10th–90th percentiles, m).
-fn approach_energy(cases: &[&CaseResult]) -> String {
+fn approach_energy_table(cases: &[&CaseResult]) -> String {
     let mut s = String::from(
         "| cases | n | final begins | S-turns stop | touchdown height error |\n|---|---|---|---|---|\n",
     );
@@ -663,8 +663,10 @@ pub struct CalibrationPoint {
 }
 
 /// The calibration (`masc::planner::calibration`) flights support: for
-/// each sample share the planner gave the chosen site (`(share, safe)`, one
-/// per flight), the flown safe rate, shrunk towards the share by
+/// each sample share the planner gave the site chosen at the failure
+/// (`(share, safe)`, one per flight; the outcome is the flight's, after any
+/// switch: what the daemon's policy made of that site), the flown safe
+/// rate, shrunk towards the share by
 /// [`CALIBRATION_PRIOR_CASES`] and made monotone by pooling adjacent
 /// violators (isotonic regression), with the ends 0 and 1 added where no
 /// flight had them (1 at the highest rate fitted: no evidence of more).
@@ -751,18 +753,19 @@ pub fn calibration_text(points: &[CalibrationPoint]) -> String {
             p.share, p.cases, p.probability
         );
     }
-    let list = |f: &dyn Fn(&CalibrationPoint) -> f64| {
-        points
-            .iter()
-            .map(|p| format!("{:.3}", f(p)))
-            .collect::<Vec<_>>()
-            .join(", ")
-    };
+    // The shares in full (campaigns pooled with different sample counts
+    // can differ in the fourth digit: rounded, two would print the same and
+    // the daemon would refuse the map); the probabilities to three digits.
+    let shares: Vec<String> = points.iter().map(|p| format!("{:?}", p.share)).collect();
+    let probabilities: Vec<String> = points
+        .iter()
+        .map(|p| format!("{:.3}", p.probability))
+        .collect();
     let _ = writeln!(
         s,
         "\n```toml\ncalibration_share = [{}]\ncalibration_probability = [{}]\n```\n",
-        list(&|p| p.share),
-        list(&|p| p.probability)
+        shares.join(", "),
+        probabilities.join(", ")
     );
     s
 }
@@ -1149,7 +1152,7 @@ fn summary(args: &CampaignArgs, r: &[CaseResult], wall_s: f64) -> String {
     let _ = writeln!(s, "**Touchdown height error** (the miss along the intended runway from its aimed point, divided by the glide ratio: the height the aircraft had too much (+) or too little; touchdowns within 150 m of that runway's centreline, on it or short or long of it):\n");
     s.push_str(&height_error_by_turbulence(&reachable));
     let _ = writeln!(s, "**Where the miss was made** (cases feasible at the failure, inside the envelope: the energy above the final's path — the one its S-turns and speed hold — where the final began and where the S-turns stopped, from the `approach_leg` events; median and 10th–90th percentiles; + is high):\n");
-    s.push_str(&approach_energy(&inside));
+    s.push_str(&approach_energy_table(&inside));
     let _ = writeln!(
         s,
         "**Why not safe** (cases feasible at the failure; a case may fail several criteria):\n"

@@ -46,7 +46,9 @@ pub struct DecisionRules {
     pub abandon_after_replans: u32,
     pub abandon_at_once_miss_m: f64,
     pub take_back_after_replans: u32,
-    /// Any other site is switched to once feasible this many re-plans running.
+    /// Any other site is switched to once feasible this many re-plans
+    /// running (a site left before: the larger of this and
+    /// `take_back_after_replans`).
     pub switch_to_after_replans: u32,
     /// ... and, against a flown site infeasible on its estimated probability
     /// of a safe landing alone, only with one at least this much higher
@@ -196,7 +198,10 @@ impl SiteDecisions {
         let rules = self.rules;
         let feasible_other = |i: usize| i != flown && verdicts.get(i).is_some_and(|v| v.feasible);
         // Clearly better: robustly feasible, and more likely to land safely
-        // by the gain (a decisive verdict against the flown site waives it).
+        // by the gain. A decisive verdict against the flown site waives
+        // both, but not the take-back rule: a site left before comes back
+        // only once feasible `take_back_after_replans` re-plans running.
+        let gains = |i: usize| self.gain_met(&verdicts[i], v);
         let clearly_better = |i: usize| {
             let Some(t) = tracks.get(i) else {
                 return false;
@@ -208,13 +213,8 @@ impl SiteDecisions {
             } else {
                 rules.switch_to_after_replans
             };
-            let gain = match (verdicts[i].safe_probability, v.safe_probability) {
-                (Some(p_to), Some(p_flown)) if v.on_probability => {
-                    p_to >= p_flown + rules.switch_probability_gain
-                }
-                _ => true,
-            };
-            decisive || (t.feasible_run >= runs && gain)
+            let runs_ok = t.feasible_run >= runs || (decisive && !t.abandoned);
+            runs_ok && (decisive || gains(i))
         };
         let eligible = |i: usize| feasible_other(i) && clearly_better(i);
         if let Some(to) = best_feasible(&eligible).filter(|&i| eligible(i)) {
@@ -236,8 +236,12 @@ impl SiteDecisions {
             );
         }
         // Another site is feasible, but not yet clearly better: the flown
-        // one is kept, not traded for a nearest miss.
-        if let Some(other) = (0..verdicts.len()).find(|&i| feasible_other(i)) {
+        // one is kept, not traded for a nearest miss (unless its own
+        // verdict is decisive: then the rules below, as with none feasible).
+        if let Some(other) = (0..verdicts.len())
+            .find(|&i| feasible_other(i))
+            .filter(|_| !decisive)
+        {
             return Decision::Stay {
                 why: Some(format!(
                     "keeping {}: {reason} ({persistence}); {} feasible, not clearly better ({})",
@@ -291,20 +295,38 @@ impl SiteDecisions {
         }
     }
 
+    /// Whether `to` is more likely to land safely than `flown` by the gain,
+    /// when that is what `flown` fails on (its probability alone); else
+    /// there is nothing to weigh.
+    fn gain_met(&self, to: &Verdict, flown: &Verdict) -> bool {
+        match (to.safe_probability, flown.safe_probability) {
+            (Some(p_to), Some(p_flown)) if flown.on_probability => {
+                p_to >= p_flown + self.rules.switch_probability_gain
+            }
+            _ => true,
+        }
+    }
+
     /// Why feasible site `other` is not switched to, for the messages.
     fn not_better_why(&self, other: usize, flown: &Verdict, verdicts: &[Verdict]) -> String {
-        let runs = self.tracks.get(other).map_or(0, |t| t.feasible_run);
-        match (verdicts[other].safe_probability, flown.safe_probability) {
-            (Some(p_to), Some(p_flown))
-                if flown.on_probability && p_to < p_flown + self.rules.switch_probability_gain =>
-            {
-                format!(
-                    "a safe landing {:.0} % against {:.0} %",
-                    100.0 * p_to,
-                    100.0 * p_flown
-                )
+        let to = &verdicts[other];
+        match (to.safe_probability, flown.safe_probability) {
+            (Some(p_to), Some(p_flown)) if !self.gain_met(to, flown) => format!(
+                "a safe landing {:.0} % against {:.0} %",
+                100.0 * p_to,
+                100.0 * p_flown
+            ),
+            _ => {
+                let t = self.tracks.get(other).copied().unwrap_or_default();
+                let needs = if t.abandoned {
+                    self.rules
+                        .take_back_after_replans
+                        .max(self.rules.switch_to_after_replans)
+                } else {
+                    self.rules.switch_to_after_replans
+                };
+                format!("feasible {} of {needs} re-plans running", t.feasible_run)
             }
-            _ => format!("feasible {runs} re-plans running"),
         }
     }
 
@@ -405,7 +427,8 @@ mod tests {
         }
     }
 
-    /// [`RULES`] with the clearly-better rule of the shipped parameters.
+    /// [`RULES`] with a clearly-better rule: two re-plans running, and a
+    /// gain of 0.2 (the tests' probabilities are raw shares of 8 samples).
     const CLEARLY_BETTER: DecisionRules = DecisionRules {
         switch_to_after_replans: 2,
         switch_probability_gain: 0.2,
@@ -469,8 +492,8 @@ mod tests {
             }
         }
         // but a site with 5 of 8 (0.625, the gain 0.2 above) is taken,
+        // (site 0 feasible all along: at once)
         let better = with_p(ok(), 0.625);
-        let _ = replan(&mut d, 1, &[better.clone(), soft.clone()]);
         match replan(&mut d, 1, &[better, soft.clone()]) {
             Decision::Switch { to: 0, why, .. } => assert!(why.contains("38 %"), "{why}"),
             other => panic!("{other:?}"),
@@ -499,6 +522,35 @@ mod tests {
         let mut d = SiteDecisions::new(RULES, &[ok(), ok()], 1);
         match replan(&mut d, 1, &[ok(), no(850.0, "lands short by 800 m")]) {
             Decision::Switch { to: 0, why, .. } => assert!(why.contains("decisive"), "{why}"),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn a_decisive_verdict_does_not_take_back_a_site_feasible_only_now() {
+        // Given site 0 left for site 1 on a decisive verdict,
+        let short = no(850.0, "lands short by 800 m");
+        let mut d = SiteDecisions::new(CLEARLY_BETTER, &[ok(), ok()], 0);
+        assert!(matches!(
+            replan(&mut d, 0, &[short.clone(), ok()]),
+            Decision::Switch { to: 1, .. }
+        ));
+        // when site 1 turns decisive too and site 0 is feasible for one
+        // re-plan, then site 0 is not taken back at once (two sites whose
+        // verdicts swap would swap every re-plan),
+        assert!(matches!(
+            replan(&mut d, 1, &[ok(), short.clone()]),
+            Decision::Stay { .. }
+        ));
+        // but once feasible take_back_after_replans (3) re-plans running, it is.
+        assert!(matches!(
+            replan(&mut d, 1, &[ok(), short.clone()]),
+            Decision::Stay { .. }
+        ));
+        match replan(&mut d, 1, &[ok(), short]) {
+            Decision::Switch {
+                to: 0, taken_back, ..
+            } => assert!(taken_back),
             other => panic!("{other:?}"),
         }
     }

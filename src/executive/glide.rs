@@ -24,6 +24,8 @@ pub struct LiveGlide {
     last: Option<(GuidanceOutput, AttitudeTarget)>,
     /// Since when the flare has been below the landed height, s.
     low_since_t_s: Option<f64>,
+    /// The final's `ApproachMark::ShortFinal` has been given.
+    short_final_marked: bool,
 }
 
 /// Below the landed height this long, without a break, is a touchdown, s,
@@ -82,6 +84,7 @@ impl LiveGlide {
             last_step_t_s: start.t_s,
             last: None,
             low_since_t_s: None,
+            short_final_marked: false,
         }
     }
 
@@ -188,7 +191,6 @@ impl LiveGlide {
         self.last_step_t_s = s.t_s;
         let before = self.guidance.phase();
         let leg_before = self.guidance.leg();
-        let to_go_before = self.last.map(|(g, _)| g.distance_to_go_m);
         let g = self.guidance.update(s, wind_ne_mps, &setup.glider);
         let leg = self.guidance.leg();
         let short_final_m = self.guidance.geometry.short_final_m;
@@ -199,12 +201,15 @@ impl LiveGlide {
         {
             Some(ApproachMark::Leg(leg))
         } else {
-            let passed = matches!(leg, Leg::Final { .. })
+            // Once per final, on the first step at or inside the point (the
+            // step after the final's own mark, for a final joined inside it).
+            let at = matches!(leg, Leg::Final { .. })
                 && g.phase < Phase::Flare
                 && short_final_m > 0.0
-                && to_go_before.is_some_and(|m| m > short_final_m)
+                && !self.short_final_marked
                 && g.distance_to_go_m <= short_final_m;
-            passed.then_some(ApproachMark::ShortFinal)
+            self.short_final_marked |= at;
+            at.then_some(ApproachMark::ShortFinal)
         };
         let target = self
             .follower

@@ -162,8 +162,9 @@ pub struct PlannerParams {
     pub wind_samples: u32,
     pub min_safe_probability: f64,
     /// The calibration of the safe-landing estimate (`planner::calibration`):
-    /// sample shares (0 to 1, rising) and the probabilities they map to.
+    /// sample shares (0 to 1, rising) ...
     pub calibration_share: Vec<f64>,
+    /// ... and the probabilities they map to (0–1, never falling).
     pub calibration_probability: Vec<f64>,
     pub vertical_air_per_roughness: f64,
     pub vertical_air_min_mps: f64,
@@ -703,18 +704,25 @@ impl DaemonParams {
             0.0,
             1.0,
         );
-        if let Err(reason) = crate::planner::calibration::Calibration::new(
+        use crate::planner::calibration::{Calibration, CalibrationError};
+        match Calibration::new(
             p.calibration_share.clone(),
             p.calibration_probability.clone(),
         ) {
-            c.invalid(
+            Ok(_) => {}
+            Err(CalibrationError::Share(why)) => c.invalid(
+                "planner.calibration_share",
+                format!("{:?}", p.calibration_share),
+                why,
+            ),
+            Err(CalibrationError::Probability(why)) => c.invalid(
                 "planner.calibration_probability",
                 format!(
                     "{:?} at shares {:?}",
                     p.calibration_probability, p.calibration_share
                 ),
-                reason,
-            );
+                why,
+            ),
         }
         c.range(
             "planner.vertical_air_per_roughness",

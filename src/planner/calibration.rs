@@ -13,6 +13,21 @@
 //! flights did, the figure `masc plan` and `site_selected` report, and that
 //! `planner.min_safe_probability` is compared with, is the flown rate.
 
+/// Why a calibration was refused: which of its two lists is at fault.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CalibrationError {
+    Share(String),
+    Probability(String),
+}
+
+impl std::fmt::Display for CalibrationError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            CalibrationError::Share(why) | CalibrationError::Probability(why) => f.write_str(why),
+        }
+    }
+}
+
 /// A monotone map from the sample share (0–1) to a probability (0–1).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Calibration {
@@ -31,37 +46,39 @@ impl Calibration {
 
     /// The map through the points (`share[i]`, `probability[i]`): at least
     /// two, the shares rising strictly from 0 to 1, the probabilities in
-    /// 0–1 and never falling. `Err` says which rule a point breaks.
-    pub fn new(share: Vec<f64>, probability: Vec<f64>) -> Result<Self, String> {
+    /// 0–1 and never falling. `Err` says which list and which rule a point
+    /// breaks.
+    pub fn new(share: Vec<f64>, probability: Vec<f64>) -> Result<Self, CalibrationError> {
+        use CalibrationError::{Probability, Share};
         if share.len() != probability.len() {
-            return Err(format!(
+            return Err(Probability(format!(
                 "{} shares but {} probabilities: one each",
                 share.len(),
                 probability.len()
-            ));
+            )));
         }
         if share.len() < 2 {
-            return Err("at least two points (share 0 and share 1)".into());
+            return Err(Share("at least two points (share 0 and share 1)".into()));
         }
         if share.first() != Some(&0.0) || share.last() != Some(&1.0) {
-            return Err("the shares must begin at 0 and end at 1".into());
+            return Err(Share("the shares must begin at 0 and end at 1".into()));
         }
         if let Some(i) =
             (1..share.len()).find(|&i| !share[i].is_finite() || share[i] <= share[i - 1])
         {
-            return Err(format!(
+            return Err(Share(format!(
                 "share {} does not rise above the one before it",
                 share[i]
-            ));
+            )));
         }
         if let Some(p) = probability.iter().find(|p| !(0.0..=1.0).contains(*p)) {
-            return Err(format!("probability {p} is outside 0–1"));
+            return Err(Probability(format!("probability {p} is outside 0–1")));
         }
         if let Some(i) = (1..probability.len()).find(|&i| probability[i] < probability[i - 1]) {
-            return Err(format!(
+            return Err(Probability(format!(
                 "probability {} falls below the one before it: the map must not fall",
                 probability[i]
-            ));
+            )));
         }
         Ok(Self { share, probability })
     }
@@ -112,15 +129,28 @@ mod tests {
 
     #[test]
     fn a_map_that_falls_or_leaves_out_an_end_is_refused_with_the_point() {
-        let falls = Calibration::new(vec![0.0, 0.5, 1.0], vec![0.0, 0.7, 0.6]).unwrap_err();
-        assert!(falls.contains("0.6") && falls.contains("fall"), "{falls}");
-        let no_end = Calibration::new(vec![0.0, 0.5], vec![0.0, 0.5]).unwrap_err();
-        assert!(no_end.contains("end at 1"), "{no_end}");
-        let back = Calibration::new(vec![0.0, 0.6, 0.5, 1.0], vec![0.0; 4]).unwrap_err();
-        assert!(back.contains("0.5"), "{back}");
-        let lengths = Calibration::new(vec![0.0, 1.0], vec![0.0]).unwrap_err();
-        assert!(lengths.contains("one each"), "{lengths}");
-        let range = Calibration::new(vec![0.0, 1.0], vec![0.0, 1.2]).unwrap_err();
-        assert!(range.contains("1.2"), "{range}");
+        let err = |s: Vec<f64>, p: Vec<f64>| Calibration::new(s, p).unwrap_err();
+        let falls = err(vec![0.0, 0.5, 1.0], vec![0.0, 0.7, 0.6]);
+        assert!(
+            matches!(&falls, CalibrationError::Probability(w) if w.contains("0.6") && w.contains("fall")),
+            "{falls}"
+        );
+        let no_end = err(vec![0.0, 0.5], vec![0.0, 0.5]);
+        assert!(
+            matches!(&no_end, CalibrationError::Share(w) if w.contains("end at 1")),
+            "{no_end}"
+        );
+        let back = err(vec![0.0, 0.6, 0.5, 1.0], vec![0.0; 4]);
+        assert!(
+            matches!(&back, CalibrationError::Share(w) if w.contains("0.5")),
+            "{back}"
+        );
+        let lengths = err(vec![0.0, 1.0], vec![0.0]);
+        assert!(lengths.to_string().contains("one each"), "{lengths}");
+        let range = err(vec![0.0, 1.0], vec![0.0, 1.2]);
+        assert!(
+            matches!(&range, CalibrationError::Probability(w) if w.contains("1.2")),
+            "{range}"
+        );
     }
 }

@@ -447,7 +447,7 @@ pub enum Infeasible {
         safe_probability: f64,
         /// The share of the sample flights that landed safely, which the
         /// calibration made that probability of.
-        sample_share: f64,
+        sample_safe_share: f64,
     },
     Timeout {
         after_s: f64,
@@ -467,12 +467,12 @@ impl std::fmt::Display for Infeasible {
             Infeasible::EnvelopeViolated { what } => write!(f, "envelope violated: {what}"),
             Infeasible::NotRobust {
                 safe_probability,
-                sample_share,
+                sample_safe_share,
             } => write!(
                 f,
                 "a safe landing only {:.0} % likely ({:.0} % of the wind samples)",
                 100.0 * safe_probability,
-                100.0 * sample_share
+                100.0 * sample_safe_share
             ),
             Infeasible::CrosswindTooStrong { crab_deg } => {
                 write!(f, "crosswind: {crab_deg:+.0}° of crab at touchdown")
@@ -918,12 +918,13 @@ pub fn evaluate_from(
     // Feasible: the nominal flight lands within every planning criterion,
     // and the estimated probability of a safe landing — the share of the
     // flights in the wind and vertical-air samples around the estimate that
-    // land on the runway within the envelope — reaches the minimum (the
-    // estimate is not the air the aircraft will meet on the way down).
+    // land on the runway within the envelope, through the calibration —
+    // reaches the minimum (the estimate is not the air the aircraft will
+    // meet on the way down).
     let verdict = match (verdict, safe_probability.zip(sample_safe_share)) {
         (None, Some((p, share))) if p < setup.min_safe_probability => Some(Infeasible::NotRobust {
             safe_probability: p,
-            sample_share: share,
+            sample_safe_share: share,
         }),
         (v, _) => v,
     };

@@ -95,6 +95,13 @@ fn main() -> ExitCode {
                 }
             }
         }
+        // A map fitted to nothing would make every site infeasible.
+        if flights.is_empty() {
+            eprintln!(
+                "error: no flight in those campaigns has a predicted probability (flown with planner.wind_samples 1?)"
+            );
+            return ExitCode::FAILURE;
+        }
         println!(
             "{} flights from {} campaigns\n",
             flights.len(),
