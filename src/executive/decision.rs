@@ -24,7 +24,8 @@
 //!   re-plans running, and, when the flown site is infeasible on its
 //!   estimated probability of a safe landing alone, with one at least
 //!   [`DecisionRules::switch_probability_gain`] above it (a decisive
-//!   verdict waives both). A nominal verdict (a thin margin, the crab) is
+//!   verdict waives both, and a left site's take-back run: any site feasible
+//!   now beats the miss). A nominal verdict (a thin margin, the crab) is
 //!   not weighed against probabilities: on the built-in plant those
 //!   switches landed. Why: on JSBSim (seed 21
 //!   and 22, development) the switches that remained after the persistence
@@ -199,8 +200,10 @@ impl SiteDecisions {
         let feasible_other = |i: usize| i != flown && verdicts.get(i).is_some_and(|v| v.feasible);
         // Clearly better: robustly feasible, and more likely to land safely
         // by the gain. A decisive verdict against the flown site waives
-        // both, but not the take-back rule: a site left before comes back
-        // only once feasible `take_back_after_replans` re-plans running.
+        // both, and the take-back's run too: any site feasible now beats a
+        // miss of hundreds of metres (JSBSim seed 101 case 51, flown both
+        // ways: taken back after one feasible re-plan it landed; made to
+        // wait for three, it went off the runways).
         let gains = |i: usize| self.gain_met(&verdicts[i], v);
         let clearly_better = |i: usize| {
             let Some(t) = tracks.get(i) else {
@@ -213,8 +216,7 @@ impl SiteDecisions {
             } else {
                 rules.switch_to_after_replans
             };
-            let runs_ok = t.feasible_run >= runs || (decisive && !t.abandoned);
-            runs_ok && (decisive || gains(i))
+            decisive || (t.feasible_run >= runs && gains(i))
         };
         let eligible = |i: usize| feasible_other(i) && clearly_better(i);
         if let Some(to) = best_feasible(&eligible).filter(|&i| eligible(i)) {
@@ -236,12 +238,8 @@ impl SiteDecisions {
             );
         }
         // Another site is feasible, but not yet clearly better: the flown
-        // one is kept, not traded for a nearest miss (unless its own
-        // verdict is decisive: then the rules below, as with none feasible).
-        if let Some(other) = (0..verdicts.len())
-            .find(|&i| feasible_other(i))
-            .filter(|_| !decisive)
-        {
+        // one is kept, not traded for a nearest miss.
+        if let Some(other) = (0..verdicts.len()).find(|&i| feasible_other(i)) {
             return Decision::Stay {
                 why: Some(format!(
                     "keeping {}: {reason} ({persistence}); {} feasible, not clearly better ({})",
@@ -527,7 +525,7 @@ mod tests {
     }
 
     #[test]
-    fn a_decisive_verdict_does_not_take_back_a_site_feasible_only_now() {
+    fn a_decisive_verdict_takes_back_a_site_feasible_now() {
         // Given site 0 left for site 1 on a decisive verdict,
         let short = no(850.0, "lands short by 800 m");
         let mut d = SiteDecisions::new(CLEARLY_BETTER, &[ok(), ok()], 0);
@@ -535,22 +533,15 @@ mod tests {
             replan(&mut d, 0, &[short.clone(), ok()]),
             Decision::Switch { to: 1, .. }
         ));
-        // when site 1 turns decisive too and site 0 is feasible for one
-        // re-plan, then site 0 is not taken back at once (two sites whose
-        // verdicts swap would swap every re-plan),
-        assert!(matches!(
-            replan(&mut d, 1, &[ok(), short.clone()]),
-            Decision::Stay { .. }
-        ));
-        // but once feasible take_back_after_replans (3) re-plans running, it is.
-        assert!(matches!(
-            replan(&mut d, 1, &[ok(), short.clone()]),
-            Decision::Stay { .. }
-        ));
-        match replan(&mut d, 1, &[ok(), short]) {
+        // when site 1 turns decisive too and site 0 is feasible again for
+        // one re-plan, then site 0 is taken back at once: a site that lands
+        // now beats a miss of hundreds of metres.
+        match replan(&mut d, 1, &[ok(), short.clone()]) {
             Decision::Switch {
-                to: 0, taken_back, ..
-            } => assert!(taken_back),
+                to: 0,
+                taken_back,
+                why,
+            } => assert!(taken_back && why.contains("decisive"), "{why}"),
             other => panic!("{other:?}"),
         }
     }
