@@ -129,32 +129,32 @@ fn a_value_out_of_range_names_key_value_unit_and_range() {
 
 #[test]
 fn a_calibration_that_falls_or_misses_an_end_is_refused_with_the_point() {
-    // The shipped file with the line of `key` given instead.
+    // The shipped file with `key`'s list given instead: refused, naming the
+    // key and saying `says`.
     let text = shipped("masc.toml");
-    let with = |key: &str, line: &str| {
+    let refused = |key: &str, list: &str, says: &str| {
         let old = text
             .lines()
             .find(|l| l.starts_with(&format!("{key} = ")))
             .expect("a shipped calibration line");
-        text.replace(old, line)
+        let err = load_daemon(&text.replace(old, &format!("{key} = {list}")))
+            .expect_err("a broken calibration");
+        assert_eq!(err.keys(), vec![format!("planner.{key}").as_str()]);
+        assert!(err.to_string().contains(says), "{err}");
     };
     // Given the shipped calibration, when its map falls between two shares,
-    let falls = with(
-        "calibration_probability",
-        "calibration_probability = [0.0, 0.3, 0.2, 0.5, 0.6, 0.7, 0.9, 0.95, 0.95]",
-    );
     // then the file is refused naming the key and the point that falls;
-    let err = load_daemon(&falls).expect_err("a falling map");
-    assert_eq!(err.keys(), vec!["planner.calibration_probability"]);
-    assert!(err.to_string().contains("probability 0.2 falls"), "{err}");
-    // and so is a map whose shares stop short of 1.
-    let short = with(
-        "calibration_share",
-        "calibration_share = [0.0, 0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875, 0.95]",
+    refused(
+        "calibration_probability",
+        "[0.0, 0.3, 0.2, 0.5, 0.6, 0.7, 0.9, 0.95, 0.95]",
+        "probability 0.2 falls",
     );
-    let err = load_daemon(&short).expect_err("no share 1");
-    assert_eq!(err.keys(), vec!["planner.calibration_share"]);
-    assert!(err.to_string().contains("end at 1"), "{err}");
+    // and so is a map whose shares stop short of 1.
+    refused(
+        "calibration_share",
+        "[0.0, 0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875, 0.95]",
+        "end at 1",
+    );
 }
 
 #[test]

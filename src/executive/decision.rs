@@ -196,7 +196,6 @@ impl SiteDecisions {
             format!("{run} re-plans running")
         };
         let tracks = &self.tracks;
-        let rules = self.rules;
         let feasible_other = |i: usize| i != flown && verdicts.get(i).is_some_and(|v| v.feasible);
         // Clearly better: robustly feasible, and more likely to land safely
         // by the gain. A decisive verdict against the flown site waives
@@ -204,19 +203,11 @@ impl SiteDecisions {
         // miss of hundreds of metres (JSBSim seed 101 case 51, flown both
         // ways: taken back after one feasible re-plan it landed; made to
         // wait for three, it went off the runways).
-        let gains = |i: usize| self.gain_met(&verdicts[i], v);
         let clearly_better = |i: usize| {
-            let Some(t) = tracks.get(i) else {
-                return false;
-            };
-            let runs = if t.abandoned {
-                rules
-                    .take_back_after_replans
-                    .max(rules.switch_to_after_replans)
-            } else {
-                rules.switch_to_after_replans
-            };
-            decisive || (t.feasible_run >= runs && gains(i))
+            tracks.get(i).is_some_and(|t| {
+                decisive
+                    || (t.feasible_run >= self.runs_needed(t) && self.gain_met(&verdicts[i], v))
+            })
         };
         let eligible = |i: usize| feasible_other(i) && clearly_better(i);
         if let Some(to) = best_feasible(&eligible).filter(|&i| eligible(i)) {
@@ -316,15 +307,24 @@ impl SiteDecisions {
             ),
             _ => {
                 let t = self.tracks.get(other).copied().unwrap_or_default();
-                let needs = if t.abandoned {
-                    self.rules
-                        .take_back_after_replans
-                        .max(self.rules.switch_to_after_replans)
-                } else {
-                    self.rules.switch_to_after_replans
-                };
-                format!("feasible {} of {needs} re-plans running", t.feasible_run)
+                format!(
+                    "feasible {} of {} re-plans running",
+                    t.feasible_run,
+                    self.runs_needed(&t)
+                )
             }
+        }
+    }
+
+    /// Feasible re-plans running a site needs to be switched to (a site left
+    /// before: the take-back's, if longer).
+    fn runs_needed(&self, t: &Track) -> u32 {
+        if t.abandoned {
+            self.rules
+                .take_back_after_replans
+                .max(self.rules.switch_to_after_replans)
+        } else {
+            self.rules.switch_to_after_replans
         }
     }
 

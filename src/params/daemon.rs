@@ -181,6 +181,21 @@ pub struct PlannerParams {
     pub crosswind_weight_s_per_kt: f64,
 }
 
+impl PlannerParams {
+    /// The calibration of the safe-landing estimate these keys describe.
+    pub fn calibration(
+        &self,
+    ) -> Result<
+        crate::planner::calibration::Calibration,
+        crate::planner::calibration::CalibrationError,
+    > {
+        crate::planner::calibration::Calibration::new(
+            self.calibration_share.clone(),
+            self.calibration_probability.clone(),
+        )
+    }
+}
+
 /// The executive: when and how the daemon takes and gives back control.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -704,11 +719,8 @@ impl DaemonParams {
             0.0,
             1.0,
         );
-        use crate::planner::calibration::{Calibration, CalibrationError};
-        match Calibration::new(
-            p.calibration_share.clone(),
-            p.calibration_probability.clone(),
-        ) {
+        use crate::planner::calibration::CalibrationError;
+        match p.calibration() {
             Ok(_) => {}
             Err(CalibrationError::Share(why)) => c.invalid(
                 "planner.calibration_share",

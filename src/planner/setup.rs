@@ -133,11 +133,10 @@ impl Setup {
             record_every_s: 1.0,
             min_airspeed_frac_of_stall: MIN_AIRSPEED_OVER_STALL,
             min_safe_probability: p.planner.min_safe_probability,
-            calibration: super::calibration::Calibration::new(
-                p.planner.calibration_share.clone(),
-                p.planner.calibration_probability.clone(),
-            )
-            .expect("validated when the parameter file was loaded (params::daemon)"),
+            calibration: p
+                .planner
+                .calibration()
+                .expect("validated when the parameter file was loaded (params::daemon)"),
             vertical_air_sigma_mps: 0.0,
             crab_max_rad: profile.touchdown.crab_max_deg.to_radians(),
             runway_wind: RunwayWindRule {
