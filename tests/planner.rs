@@ -775,6 +775,67 @@ fn a_straight_in_with_surplus_is_flown_as_one_with_s_turns_and_lands_in_the_firs
 }
 
 #[test]
+fn rising_air_on_the_final_is_flown_off_in_wider_s_turns_and_lands_on_the_runway() {
+    // Given the aircraft 5 km out on the extended centreline, 150 m above
+    // its glide path in still air (a surplus the usual S-turns fly off), and
+    // air rising at 1.5 m/s over the final until the S-turns stop (none
+    // after: nothing flies that off; its sink is 3.7 m/s),
+    let sc = scenario("paper-t1-trial1.toml");
+    let (setup, _) = setup_for(&sc);
+    let (start, runway) = straight_in_high(&setup, 150.0);
+    let fly = |s: &Setup, up_mps: f64| {
+        let pattern = masc::planner::Pattern::fresh(s, &start, runway, [0.0, 0.0]);
+        let g = pattern.guidance.geometry;
+        let stop_m = g.contact_height_m + g.final_path_height_m(g.short_final_m);
+        masc::planner::fly_pattern(
+            s,
+            &start,
+            pattern,
+            &mut |_| [0.0, 0.0],
+            &mut |_, h, _| masc::model::weather::WindSample {
+                ne_mps: [0.0, 0.0],
+                up_mps: if h > stop_m { up_mps } else { 0.0 },
+            },
+            start.t_s + 1800.0,
+            1.0,
+        )
+    };
+    let mut usual = setup.clone();
+    usual.guidance.s_turn_wide_max_rad = 0.0;
+    let touchdown = |s: &Setup, up_mps: f64| {
+        let f = fly(s, up_mps);
+        let widest_m = f.track.iter().map(|p| p.east_m.abs()).fold(0.0, f64::max);
+        let td = f.touchdown.expect("lands");
+        println!(
+            "{up_mps} m/s, wide S-turns up to {:.0}°: along {:.0} m, cross {:.1} m, heading {:+.1}°, widest {widest_m:.0} m off the centreline",
+            s.guidance.s_turn_wide_max_rad.to_degrees(),
+            td.along_m,
+            td.cross_m,
+            td.heading_err_rad.to_degrees()
+        );
+        (td, widest_m)
+    };
+    // when it is flown with the wide S-turns (masc.toml's 85°),
+    let (wide, wide_m) = touchdown(&setup, 1.5);
+    let (narrow, narrow_m) = touchdown(&usual, 1.5);
+    // then they cross the final further out and fly off what the air gave:
+    // a touchdown on the runway, on the centreline, aligned;
+    assert!(wide_m > narrow_m, "{wide_m:.0} m against {narrow_m:.0} m");
+    assert!(
+        wide.along_m > 0.0 && wide.along_m < runway.length_m,
+        "{:.0} m",
+        wide.along_m
+    );
+    assert!(wide.cross_m.abs() < 7.5 && wide.heading_err_rad.abs() < 5f64.to_radians());
+    // weaving at 60° at most, it lands past the runway's end;
+    assert!(narrow.along_m > runway.length_m, "{:.0} m", narrow.along_m);
+    // and in still air the two fly the same (the usual S-turns hold the path).
+    let (still_wide, _) = touchdown(&setup, 0.0);
+    let (still_narrow, _) = touchdown(&usual, 0.0);
+    assert_eq!(still_wide.along_m, still_narrow.along_m);
+}
+
+#[test]
 fn in_still_air_the_margin_carried_past_the_s_turns_lands_at_the_target_not_beyond() {
     // Given the paper's trials, each planned in still air from its failure,
     // with the final's rough-air margin (S-turns fly it off, but not on the

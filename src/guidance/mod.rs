@@ -94,6 +94,10 @@ pub struct GuidanceConfig {
     /// Largest course offset of the S-turns that fly off height on the
     /// final when above its path, rad (0: none).
     pub s_turn_max_rad: f64,
+    /// Far above the path (rising air), the S-turns' offset opens beyond
+    /// `s_turn_max_rad` up to this, rad (not above `s_turn_max_rad`:
+    /// never; see [`S_TURN_WIDE_BAND_M`]).
+    pub s_turn_wide_max_rad: f64,
 }
 
 /// Why guidance fell back: raised, never fatal.
@@ -521,6 +525,36 @@ pub const S_TURN_HALF_WIDTH_TURN_RADII: f64 = 0.5;
 /// two).
 pub const S_TURN_STOP_TURN_RADII: f64 = 3.0;
 
+/// Wide S-turns: above the path by more than what opens the usual S-turns
+/// fully ([`S_TURN_START_M`] + [`S_TURN_FULL_M`]), every this many metres
+/// more open the offset further, to [`GuidanceConfig::s_turn_wide_max_rad`]
+/// at one band, and the reversals out to
+/// [`S_TURN_WIDE_HALF_WIDTH_TURN_RADII`]. Why: rising air on the final
+/// (+2…+6 m/s for 20–40 s in JSBSim's Milspec turbulence at 20 %) put
+/// aircraft 100–190 m above the path where the S-turns stop, after weaving
+/// at 60° all the way; they crossed the threshold 150 m up and landed past
+/// the end. At 60° the weave's reversals (half turns, each carrying the
+/// aircraft about two turn radii along) are most of its track; crossing
+/// the final nearly at right angles on longer legs, the along-track
+/// progress is little more than the reversals': the weave flies off what
+/// the air gives. In still air nothing changes: the usual S-turns hold the
+/// path within the first band. They open only with room to come back: by
+/// the weave left beyond the aircraft's distance from the centreline,
+/// faded out over the last turn radius (opened up to the stop, an aircraft
+/// 200 m beside the final at 85° had to turn back across it and landed
+/// short beside the runway), and on the surplus left after the way back
+/// ([`S_TURN_RETURN_TRACK_PER_M`]), so that they close as they go out.
+pub const S_TURN_WIDE_BAND_M: f64 = 30.0;
+/// The surplus that opens them is what is left after the way back to the
+/// centreline: this many metres of track without progress per metre
+/// beside it (the carrot brings the aircraft back at 70–80°; the wide
+/// S-turns' first version, without it, went 865 m out, met sinking air
+/// there and came back 95 m below the path: short).
+pub const S_TURN_RETURN_TRACK_PER_M: f64 = 0.8;
+/// ... and the wide S-turns reverse this many turn radii beside the
+/// centreline.
+pub const S_TURN_WIDE_HALF_WIDTH_TURN_RADII: f64 = 1.5;
+
 /// The height S-turns (and speed) can fly off, as a fraction of the
 /// final's height over the part they are flown on: a 45° offset alone
 /// lengthens the track by 41 %; the margin is for the reversals.
@@ -738,8 +772,9 @@ impl Guidance {
     /// The course of the S-turns on the final when `high_m` above its path
     /// with `to_go_m` to the aim point; `None` when none are flown (not
     /// high enough, too close, or turned off). The offset grows with the
-    /// height to fly off; the turn reverses half a turn radius beside the
-    /// centreline.
+    /// height to fly off, and far above the path beyond the usual largest
+    /// ([`S_TURN_WIDE_BAND_M`]); the turn reverses half a turn radius
+    /// beside the centreline, further out when wide.
     fn s_turn_course(&mut self, p: Vector2<f64>, high_m: f64, to_go_m: f64) -> Option<f64> {
         let g = &self.geometry;
         let max = self.cfg.s_turn_max_rad;
@@ -747,11 +782,28 @@ impl Guidance {
             return None;
         }
         let cross = (p - g.aim_ne_m).dot(&g.runway_right);
-        let half_width = S_TURN_HALF_WIDTH_TURN_RADII * g.loiter_radius_m;
+        let max_offset = |share: f64| max + share * (self.cfg.s_turn_wide_max_rad - max).max(0.0);
+        let wide_share = if self.cfg.s_turn_wide_max_rad > max {
+            let weave_left_m = to_go_m - g.short_final_m;
+            // Coming back from beside the final costs height: the carrot
+            // turns the aircraft back nearly square to the centreline, so
+            // most of the way back is track without progress.
+            let return_m = S_TURN_RETURN_TRACK_PER_M * cross.abs() * g.final_slope;
+            let beyond_m = high_m - S_TURN_START_M - S_TURN_FULL_M - return_m;
+            let opening = (beyond_m / S_TURN_WIDE_BAND_M).clamp(0.0, 1.0);
+            let room = ((weave_left_m - cross.abs()) / g.loiter_radius_m).clamp(0.0, 1.0);
+            opening * room
+        } else {
+            0.0
+        };
+        let half_width = (S_TURN_HALF_WIDTH_TURN_RADII
+            + wide_share * (S_TURN_WIDE_HALF_WIDTH_TURN_RADII - S_TURN_HALF_WIDTH_TURN_RADII))
+            * g.loiter_radius_m;
         if self.weave_sign * cross >= half_width {
             self.weave_sign = -self.weave_sign;
         }
-        let offset = max * ((high_m - S_TURN_START_M) / S_TURN_FULL_M).clamp(0.0, 1.0);
+        let offset =
+            max_offset(wide_share) * ((high_m - S_TURN_START_M) / S_TURN_FULL_M).clamp(0.0, 1.0);
         Some(wrap_2pi(g.runway.heading_rad + self.weave_sign * offset))
     }
 

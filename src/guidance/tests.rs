@@ -19,6 +19,7 @@ fn cfg() -> GuidanceConfig {
         touchdown_frac: 0.25,
         final_slope_margin_frac: 0.0,
         s_turn_max_rad: 0.0,
+        s_turn_wide_max_rad: 0.0,
     }
 }
 
@@ -572,6 +573,62 @@ fn the_output_says_when_the_s_turns_command_the_course() {
         &g,
     );
     assert!(!short.s_turning);
+}
+
+#[test]
+fn far_above_the_final_s_turns_open_wider_with_room_to_come_back() {
+    let g = glider();
+    let cfg = GuidanceConfig {
+        s_turn_max_rad: 60f64.to_radians(),
+        s_turn_wide_max_rad: 85f64.to_radians(),
+        final_slope_margin_frac: 0.3,
+        ..cfg()
+    };
+    // Given the aircraft on a straight-in final to a northbound runway,
+    let probe = at(-6000.0, 0.0, 1000.0, 0.0);
+    let geo = LandingGeometry::new(runway(), &probe, [0.0, 0.0], &g, &cfg);
+    let path_at =
+        |north_m: f64| geo.contact_height_m + geo.final_path_height_m(geo.aim_ne_m.x - north_m);
+    let offset_at = |cfg: GuidanceConfig, north_m: f64, east_m: f64, high_m: f64| {
+        let start = at(-6000.0, 0.0, path_at(-6000.0) + 20.0, 0.0);
+        let mut gd = Guidance::new(geo, &start, cfg);
+        gd.update(&start, [0.0; 2], &g);
+        assert!(matches!(gd.leg(), Leg::Final { .. }), "{:?}", gd.leg());
+        let out = gd.update(
+            &at(north_m, east_m, path_at(north_m) + high_m, 0.0),
+            [0.0; 2],
+            &g,
+        );
+        assert!(out.s_turning);
+        wrap_pi(out.course_sp_rad - runway().heading_rad)
+            .abs()
+            .to_degrees()
+    };
+    let offset_deg = |cfg, north_m, high_m| offset_at(cfg, north_m, 0.0, high_m);
+    // two turn radii before the S-turns stop,
+    let r = geo.loiter_radius_m;
+    let stop_north = geo.aim_ne_m.x - geo.short_final_m;
+    let weave = stop_north - 2.0 * r;
+    // when it is 12 m high, they weave at their usual largest offset;
+    assert!((offset_deg(cfg, weave, 12.0) - 60.0).abs() < 1e-6);
+    // 27 m high (half a band more), half way to 85°;
+    assert!((offset_deg(cfg, weave, 27.0) - 72.5).abs() < 1e-6);
+    // 150 m high, at 85°;
+    assert!((offset_deg(cfg, weave, 150.0) - 85.0).abs() < 1e-6);
+    // 300 m beside the centreline, less: the way back costs height (0.8 m
+    // of track a metre, at the final's slope: 33 m, the opening's 15 m and
+    // more);
+    assert!((offset_at(cfg, weave, 300.0, 27.0) - 60.0).abs() < 1e-6);
+    // within a turn radius of the stop only by the room left to come
+    // back (a fifth of a radius: a fifth of the opening);
+    let near = offset_deg(cfg, stop_north - 0.2 * r, 150.0);
+    assert!((near - 65.0).abs() < 0.5, "{near:.1}°");
+    // and turned off, never beyond the usual offset.
+    let off = GuidanceConfig {
+        s_turn_wide_max_rad: 0.0,
+        ..cfg
+    };
+    assert!((offset_deg(off, weave, 150.0) - 60.0).abs() < 1e-6);
 }
 
 #[test]

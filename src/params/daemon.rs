@@ -126,6 +126,7 @@ pub struct GuidanceParams {
     pub touchdown_frac: f64,
     pub final_slope_margin_frac: f64,
     pub s_turn_max_deg: f64,
+    pub s_turn_wide_max_deg: f64,
     /// The share of the sinking air measured in the glide
     /// (`executive::netto`) that the rest of the pattern is flown for
     /// (0: none, the still-air pattern; 1: all of it).
@@ -613,6 +614,13 @@ impl DaemonParams {
             "deg",
             0.0,
             60.0,
+        );
+        c.range(
+            "guidance.s_turn_wide_max_deg",
+            g.s_turn_wide_max_deg,
+            "deg",
+            0.0,
+            89.0,
         );
         c.range(
             "guidance.measured_sink_frac",

@@ -101,6 +101,7 @@ impl Setup {
                 touchdown_frac: p.guidance.touchdown_frac,
                 final_slope_margin_frac: p.guidance.final_slope_margin_frac,
                 s_turn_max_rad: p.guidance.s_turn_max_deg.to_radians(),
+                s_turn_wide_max_rad: p.guidance.s_turn_wide_max_deg.to_radians(),
             },
             control: ControlConfig {
                 course_kp: p.control.course_kp_rad_per_rad,
