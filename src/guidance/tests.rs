@@ -537,6 +537,24 @@ fn measured_sinking_air_turns_the_base_early_for_what_the_rest_of_the_pattern_wi
     assert_eq!(gd.sinking_air_mps(), 0.0);
 }
 
+/// The straight-in final `cfg` flies to the northbound runway from 6 km
+/// out, 20 m above its path: the geometry and the guidance, on the final.
+fn on_straight_in_final(cfg: GuidanceConfig) -> (LandingGeometry, Guidance) {
+    let g = glider();
+    let probe = at(-6000.0, 0.0, 1000.0, 0.0);
+    let geo = LandingGeometry::new(runway(), &probe, [0.0, 0.0], &g, &cfg);
+    let start = at(-6000.0, 0.0, path_height(&geo, -6000.0) + 20.0, 0.0);
+    let mut gd = Guidance::new(geo, &start, cfg);
+    gd.update(&start, [0.0; 2], &g);
+    assert!(matches!(gd.leg(), Leg::Final { .. }), "{:?}", gd.leg());
+    (geo, gd)
+}
+
+/// The final's planned path above `north_m` on the centreline, m.
+fn path_height(geo: &LandingGeometry, north_m: f64) -> f64 {
+    geo.contact_height_m + geo.final_path_height_m(geo.aim_ne_m.x - north_m)
+}
+
 #[test]
 fn the_output_says_when_the_s_turns_command_the_course() {
     let g = glider();
@@ -546,14 +564,8 @@ fn the_output_says_when_the_s_turns_command_the_course() {
         ..cfg()
     };
     // Given the aircraft on a straight-in final to a northbound runway,
-    let probe = at(-6000.0, 0.0, 1000.0, 0.0);
-    let geo = LandingGeometry::new(runway(), &probe, [0.0, 0.0], &g, &cfg);
-    let path_at =
-        |north_m: f64| geo.contact_height_m + geo.final_path_height_m(geo.aim_ne_m.x - north_m);
-    let start = at(-6000.0, 0.0, path_at(-6000.0) + 20.0, 0.0);
-    let mut gd = Guidance::new(geo, &start, cfg);
-    gd.update(&start, [0.0; 2], &g);
-    assert!(matches!(gd.leg(), Leg::Final { .. }), "{:?}", gd.leg());
+    let (geo, mut gd) = on_straight_in_final(cfg);
+    let path_at = |north_m: f64| path_height(&geo, north_m);
     // when it is 20 m above the path far out, the S-turns fly the course
     // (the follower starts its course integrator again when they end);
     let high = gd.update(
@@ -585,15 +597,10 @@ fn far_above_the_final_s_turns_open_wider_with_room_to_come_back() {
         ..cfg()
     };
     // Given the aircraft on a straight-in final to a northbound runway,
-    let probe = at(-6000.0, 0.0, 1000.0, 0.0);
-    let geo = LandingGeometry::new(runway(), &probe, [0.0, 0.0], &g, &cfg);
-    let path_at =
-        |north_m: f64| geo.contact_height_m + geo.final_path_height_m(geo.aim_ne_m.x - north_m);
+    let (geo, _) = on_straight_in_final(cfg);
+    let path_at = |north_m: f64| path_height(&geo, north_m);
     let offset_at = |cfg: GuidanceConfig, north_m: f64, east_m: f64, high_m: f64| {
-        let start = at(-6000.0, 0.0, path_at(-6000.0) + 20.0, 0.0);
-        let mut gd = Guidance::new(geo, &start, cfg);
-        gd.update(&start, [0.0; 2], &g);
-        assert!(matches!(gd.leg(), Leg::Final { .. }), "{:?}", gd.leg());
+        let (_, mut gd) = on_straight_in_final(cfg);
         let out = gd.update(
             &at(north_m, east_m, path_at(north_m) + high_m, 0.0),
             [0.0; 2],
