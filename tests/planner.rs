@@ -820,7 +820,14 @@ fn rising_air_on_the_final_is_flown_off_in_wider_s_turns_and_lands_on_the_runway
     let (narrow, narrow_m) = touchdown(&usual, 1.5);
     // then they cross the final further out and fly off what the air gave:
     // a touchdown on the runway, on the centreline, aligned;
-    assert!(wide_m > narrow_m, "{wide_m:.0} m against {narrow_m:.0} m");
+    let radius_m = masc::planner::Pattern::fresh(&setup, &start, runway, [0.0, 0.0])
+        .guidance
+        .geometry
+        .loiter_radius_m;
+    assert!(
+        wide_m > 1.2 * radius_m && wide_m > narrow_m,
+        "{wide_m:.0} m against {narrow_m:.0} m (turn radius {radius_m:.0} m)"
+    );
     assert!(
         wide.along_m > 0.0 && wide.along_m < runway.length_m,
         "{:.0} m",

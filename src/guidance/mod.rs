@@ -543,17 +543,16 @@ pub const S_TURN_STOP_TURN_RADII: f64 = 3.0;
 /// faded out over the last turn radius (opened up to the stop, an aircraft
 /// 200 m beside the final at 85° had to turn back across it and landed
 /// short beside the runway), and on the surplus left after the way back
-/// ([`S_TURN_RETURN_TRACK_PER_M`]), so that they close as they go out.
+/// ([`S_TURN_RETURN_TRACK_M_PER_CROSS_M`]), so that they close as they go out.
 pub const S_TURN_WIDE_BAND_M: f64 = 30.0;
+/// The wide S-turns reverse this many turn radii beside the centreline.
+pub const S_TURN_WIDE_HALF_WIDTH_TURN_RADII: f64 = 1.5;
 /// The surplus that opens them is what is left after the way back to the
 /// centreline: this many metres of track without progress per metre
 /// beside it (the carrot brings the aircraft back at 70–80°; the wide
 /// S-turns' first version, without it, went 865 m out, met sinking air
 /// there and came back 95 m below the path: short).
-pub const S_TURN_RETURN_TRACK_PER_M: f64 = 0.8;
-/// ... and the wide S-turns reverse this many turn radii beside the
-/// centreline.
-pub const S_TURN_WIDE_HALF_WIDTH_TURN_RADII: f64 = 1.5;
+pub const S_TURN_RETURN_TRACK_M_PER_CROSS_M: f64 = 0.8;
 
 /// The height S-turns (and speed) can fly off, as a fraction of the
 /// final's height over the part they are flown on: a 45° offset alone
@@ -782,13 +781,13 @@ impl Guidance {
             return None;
         }
         let cross = (p - g.aim_ne_m).dot(&g.runway_right);
-        let max_offset = |share: f64| max + share * (self.cfg.s_turn_wide_max_rad - max).max(0.0);
-        let wide_share = if self.cfg.s_turn_wide_max_rad > max {
+        let wide = self.cfg.s_turn_wide_max_rad;
+        let wide_share = if wide > max {
             let weave_left_m = to_go_m - g.short_final_m;
             // Coming back from beside the final costs height: the carrot
             // turns the aircraft back nearly square to the centreline, so
             // most of the way back is track without progress.
-            let return_m = S_TURN_RETURN_TRACK_PER_M * cross.abs() * g.final_slope;
+            let return_m = S_TURN_RETURN_TRACK_M_PER_CROSS_M * cross.abs() * g.final_slope;
             let beyond_m = high_m - S_TURN_START_M - S_TURN_FULL_M - return_m;
             let opening = (beyond_m / S_TURN_WIDE_BAND_M).clamp(0.0, 1.0);
             let room = ((weave_left_m - cross.abs()) / g.loiter_radius_m).clamp(0.0, 1.0);
@@ -802,8 +801,8 @@ impl Guidance {
         if self.weave_sign * cross >= half_width {
             self.weave_sign = -self.weave_sign;
         }
-        let offset =
-            max_offset(wide_share) * ((high_m - S_TURN_START_M) / S_TURN_FULL_M).clamp(0.0, 1.0);
+        let offset = (max + wide_share * (wide - max))
+            * ((high_m - S_TURN_START_M) / S_TURN_FULL_M).clamp(0.0, 1.0);
         Some(wrap_2pi(g.runway.heading_rad + self.weave_sign * offset))
     }
 

@@ -629,7 +629,7 @@ fn far_above_the_final_s_turns_open_wider_with_room_to_come_back() {
     // within a turn radius of the stop only by the room left to come
     // back (a fifth of a radius: a fifth of the opening);
     let near = offset_deg(cfg, stop_north - 0.2 * r, 150.0);
-    assert!((near - 65.0).abs() < 0.5, "{near:.1}°");
+    assert!((near - 65.0).abs() < 1e-6, "{near:.1}°");
     // and turned off, never beyond the usual offset.
     let off = GuidanceConfig {
         s_turn_wide_max_rad: 0.0,
