@@ -36,14 +36,6 @@ pub struct Calibration {
 }
 
 impl Calibration {
-    /// No calibration: the probability is the share.
-    pub fn identity() -> Self {
-        Self {
-            share: vec![0.0, 1.0],
-            probability: vec![0.0, 1.0],
-        }
-    }
-
     /// The map through the points (`share[i]`, `probability[i]`): at least
     /// two, the shares rising strictly from 0 to 1, the probabilities in
     /// 0–1 and never falling. `Err` says which list and which rule a point
@@ -123,8 +115,9 @@ mod tests {
             assert!(p >= last, "{k}: {p} < {last}");
             last = p;
         }
-        // and the identity is the share.
-        assert_eq!(Calibration::identity().probability(0.375), 0.375);
+        // and the identity (the SITL files' [0, 1] and [0, 1]) is the share.
+        let identity = Calibration::new(vec![0.0, 1.0], vec![0.0, 1.0]).unwrap();
+        assert_eq!(identity.probability(0.375), 0.375);
     }
 
     #[test]
