@@ -667,6 +667,12 @@ fn the_ranking_weighs_the_runway_wind_as_a_pilot_does() {
     assert!(e.iter().all(|e| e.feasible), "{e:?}");
     assert!((e[0].tailwind_kts - 15.0).abs() < 0.5 && (e[1].tailwind_kts + 15.0).abs() < 0.5);
     assert!(!e[0].within_wind_limits && e[1].within_wind_limits);
+    let said = |t: f64, c: f64| setup.runway_wind.beyond_limits(t, c);
+    assert_eq!(
+        said(e[0].tailwind_kts, e[0].crosswind_kts).as_deref(),
+        Some("tailwind 15 kt beyond the 10 kt limit")
+    );
+    assert_eq!(said(e[1].tailwind_kts, e[1].crosswind_kts), None);
     let rank = |e: &[masc::planner::SiteEvaluation]| {
         masc::planner::rank(&setup, e, &[], |_| true).map(|i| e[i].site.clone())
     };

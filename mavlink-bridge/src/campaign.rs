@@ -120,6 +120,9 @@ pub struct CaseResult {
     /// Some site was feasible and within the profile's wind limits at the
     /// failure (as the planner saw the wind).
     pub feasible_within_wind_limits: bool,
+    /// ... at the failure or at any re-plan before the approach began
+    /// (while the site could still change).
+    pub feasible_within_wind_limits_in_glide: bool,
     /// The site chosen at the failure was predicted feasible.
     pub chosen_feasible: bool,
     /// The planner's estimated probability of a safe landing on the site
@@ -341,12 +344,19 @@ fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
             .as_array()
             .is_some_and(|a| a.iter().any(|s| s["feasible"] == true))
     });
-    let feasible_within_wind_limits = sel.is_some_and(|e| {
+    let within_limits_feasible = |e: &masc::daemon::Event| {
         e.detail["sites"].as_array().is_some_and(|a| {
             a.iter()
                 .any(|s| s["feasible"] == true && s["within_wind_limits"] == true)
         })
-    });
+    };
+    let feasible_within_wind_limits = sel.is_some_and(within_limits_feasible);
+    let feasible_within_wind_limits_in_glide = feasible_within_wind_limits
+        || run
+            .events
+            .iter()
+            .filter(|e| e.event == "replanned" && e.detail["committed"] == false)
+            .any(within_limits_feasible);
     let intended = run.intended_site();
     let failure_vehicle_s = crate::BOOT_OFFSET_S + scenario.failure_at_s().unwrap_or(0.0);
     let detection_s = run
@@ -407,6 +417,7 @@ fn fly_case(args: &CampaignArgs, index: usize) -> Result<CaseResult, String> {
         inside_envelope: judge::inside_envelope(&envelope, &scenario.weather),
         any_feasible,
         feasible_within_wind_limits,
+        feasible_within_wind_limits_in_glide,
         chosen_feasible,
         predicted_safe_probability,
         predicted_sample_share,
@@ -1114,24 +1125,29 @@ fn summary(args: &CampaignArgs, r: &[CaseResult], wall_s: f64) -> String {
     let _ = writeln!(s, "Plots: `touchdowns.svg` (along/across the runway), `prediction.svg` (error distribution).\n");
     let tail_max = profile.as_ref().map(|p| p.touchdown.tailwind_max_kts);
     if let Some(limit) = tail_max {
-        let downwind: Vec<String> = r
-            .iter()
-            .filter(|c| {
-                c.outcome == Outcome::Landed
-                    && c.feasible_within_wind_limits
-                    && c.ground_tailwind_kts.is_some_and(|t| t > limit)
-            })
-            .map(|c| c.index.to_string())
-            .collect();
+        // Landed with the ground tailwind above the limit, where `when` says
+        // a site within the limits was feasible.
+        let downwind = |when: fn(&CaseResult) -> bool| -> String {
+            let cases: Vec<String> = r
+                .iter()
+                .filter(|c| {
+                    c.outcome == Outcome::Landed
+                        && when(c)
+                        && c.ground_tailwind_kts.is_some_and(|t| t > limit)
+                })
+                .map(|c| c.index.to_string())
+                .collect();
+            if cases.is_empty() {
+                "0 cases".to_string()
+            } else {
+                format!("{} cases ({})", cases.len(), cases.join(", "))
+            }
+        };
         let _ = writeln!(
             s,
-            "**Landed with a ground tailwind above the profile's {limit} kt** while a site within the wind limits was feasible: {} cases{}.\n",
-            downwind.len(),
-            if downwind.is_empty() {
-                String::new()
-            } else {
-                format!(" ({})", downwind.join(", "))
-            }
+            "**Landed with a ground tailwind above the profile's {limit} kt** while a site within the wind limits was feasible: at the failure {}; at the failure or a re-plan before the approach {}.\n",
+            downwind(|c| c.feasible_within_wind_limits),
+            downwind(|c| c.feasible_within_wind_limits_in_glide)
         );
     }
     let _ = writeln!(s, "## By weather\n\nCases feasible at the failure; the ground wind is the steady wind turned by the shear, at the runway landed on (else the one intended).\n");

@@ -36,6 +36,11 @@
 //!   reverse, which have the same crosswind — up to six switches in one
 //!   glide, and the cases that switched landed safely 56–76 % of the time
 //!   against 86–90 % for those that did not;
+//! - a site flown feasible only beyond the profile's wind limits (no runway
+//!   within them was feasible when it was taken) is left for one within
+//!   them once that has been feasible the re-plans running a switch needs:
+//!   its own verdict never turns against it, so without this rule it was
+//!   flown to a downwind landing with the reciprocal feasible;
 //! - a site that has been feasible while flown is never given up for a
 //!   nearest miss unless its own verdict is decisive (the miss above): a
 //!   soft verdict (a thin margin, a share of the wind samples, the crab) on
@@ -73,6 +78,9 @@ pub struct Verdict {
     /// Infeasible on that probability alone: the nominal landing meets
     /// every criterion.
     pub on_probability: bool,
+    /// The runway's ground wind beyond the profile's limits, said (`None`
+    /// within them).
+    pub beyond_wind_limits: Option<String>,
 }
 
 /// The loiter over the site flown, when the aircraft is in it.
@@ -166,6 +174,15 @@ impl SiteDecisions {
         let name = |i: usize| names.get(i).map_or("?", String::as_str);
         if v.feasible {
             self.tracks[flown].feasible_while_flown = true;
+            if let Some(wind) = &v.beyond_wind_limits {
+                return self.within_wind_limits_instead(
+                    flown,
+                    wind,
+                    verdicts,
+                    names,
+                    best_feasible,
+                );
+            }
             return Decision::Stay { why: None };
         }
         let reason = v.reason.clone().unwrap_or_default();
@@ -284,6 +301,47 @@ impl SiteDecisions {
         }
     }
 
+    /// The flown site is feasible only beyond the wind limits (taken when no
+    /// runway within them was): left for one within them once that has
+    /// been feasible the re-plans running a switch needs. Why: a pilot does
+    /// not land downwind when the reciprocal is there; the choice at the
+    /// failure had no other, but the wind estimate and the height change on
+    /// the way down (built-in seed 111, case 149: a runway within the
+    /// limits feasible on 34 re-plans while one with a tailwind beyond them
+    /// was flown to the end, because the flown site's verdict never turned).
+    fn within_wind_limits_instead(
+        &mut self,
+        flown: usize,
+        wind: &str,
+        verdicts: &[Verdict],
+        names: &[String],
+        best_feasible: impl Fn(&dyn Fn(usize) -> bool) -> Option<usize>,
+    ) -> Decision {
+        let tracks = &self.tracks;
+        let eligible = |i: usize| {
+            i != flown
+                && verdicts
+                    .get(i)
+                    .is_some_and(|v| v.feasible && v.beyond_wind_limits.is_none())
+                && tracks
+                    .get(i)
+                    .is_some_and(|t| t.feasible_run >= self.runs_needed(t))
+        };
+        let Some(to) = best_feasible(&eligible).filter(|&i| eligible(i)) else {
+            return Decision::Stay { why: None };
+        };
+        let name = |i: usize| names.get(i).map_or("?", String::as_str);
+        let taken_back = self.tracks[to].abandoned;
+        let why = format!(
+            "{}: {wind}; {} within the wind limits{}, feasible {} re-plans running",
+            name(flown),
+            name(to),
+            if taken_back { ", taken back" } else { "" },
+            self.tracks[to].feasible_run
+        );
+        self.switch(flown, to, why, taken_back)
+    }
+
     /// Whether `to` is more likely to land safely than `flown` by the gain,
     /// when that is what `flown` fails on (its probability alone); else
     /// there is nothing to weigh.
@@ -361,6 +419,7 @@ mod tests {
             reason: None,
             safe_probability: None,
             on_probability: false,
+            beyond_wind_limits: None,
         }
     }
 
@@ -371,6 +430,7 @@ mod tests {
             reason: Some(reason.into()),
             safe_probability: None,
             on_probability: false,
+            beyond_wind_limits: None,
         }
     }
 
@@ -512,6 +572,44 @@ mod tests {
         match replan(&mut d, 1, &[half, short]) {
             Decision::Switch { to: 0, why, .. } => assert!(why.contains("decisive"), "{why}"),
             other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn a_runway_beyond_the_wind_limits_gives_way_to_one_within_them_once_robust() {
+        // Given site 1 flown, feasible with a 14 kt tailwind, taken because
+        // site 0 (its reciprocal, into the wind) was not feasible then,
+        let downwind = Verdict {
+            beyond_wind_limits: Some("tailwind 14 kt beyond the 10 kt limit".into()),
+            ..ok()
+        };
+        let short = no(60.0, "lands short by 10 m");
+        let mut d = SiteDecisions::new(CLEARLY_BETTER, &[short.clone(), downwind.clone()], 1);
+        // when site 0 turns feasible on alternate re-plans (the wind
+        // estimate settling), site 1 is kept: no flip on one re-plan;
+        for k in 0..6 {
+            let v0 = if k % 2 == 0 { ok() } else { short.clone() };
+            let r = replan(&mut d, 1, &[v0, downwind.clone()]);
+            assert_eq!(r, Decision::Stay { why: None }, "re-plan {k}");
+        }
+        // then feasible two re-plans running, site 0 is taken, and the
+        // message says why.
+        assert!(matches!(
+            replan(&mut d, 1, &[ok(), downwind.clone()]),
+            Decision::Stay { .. }
+        ));
+        match replan(&mut d, 1, &[ok(), downwind.clone()]) {
+            Decision::Switch { to: 0, why, .. } => {
+                assert!(why.contains("tailwind 14 kt"), "{why}");
+                assert!(why.contains("S0 within the wind limits"), "{why}");
+            }
+            other => panic!("{other:?}"),
+        }
+        // A runway as far beyond the limits is no reason to leave one.
+        let mut d = SiteDecisions::new(CLEARLY_BETTER, &[downwind.clone(), downwind.clone()], 1);
+        for _ in 0..4 {
+            let r = replan(&mut d, 1, &[downwind.clone(), downwind.clone()]);
+            assert_eq!(r, Decision::Stay { why: None });
         }
     }
 

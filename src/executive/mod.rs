@@ -695,6 +695,7 @@ impl Executive {
             switch_probability_gain: self.cfg.switch_probability_gain,
             nearest_miss_hysteresis_m: SWITCH_HYSTERESIS_M,
         };
+        let wind_rule = self.context.as_ref().map(|c| c.setup.runway_wind);
         let verdicts = evals
             .iter()
             .map(|e| Verdict {
@@ -706,6 +707,8 @@ impl Executive {
                     e.infeasible,
                     Some(crate::planner::Infeasible::NotRobust { .. })
                 ),
+                beyond_wind_limits: wind_rule
+                    .and_then(|w| w.beyond_limits(e.tailwind_kts, e.crosswind_kts)),
             })
             .collect();
         (rules, verdicts)

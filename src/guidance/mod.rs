@@ -362,6 +362,22 @@ impl LandingGeometry {
         self.arc(self.loiter_center_ne_m, p, self.downwind_start_ne_m)
     }
 
+    /// [`LandingGeometry::arc_to_downwind`] as the loiter joins and flies
+    /// the circle: up to `window_rad` past U' is at U' (0), where the
+    /// downwind leg begins a few metres late, not a lap away. Why: an
+    /// aircraft reaching the circle near U' crossed the join ring on either
+    /// side of it from one re-plan to the next, and its prediction jumped by
+    /// a lap's height (built-in seed 111, case 128: a site's margin +58 m,
+    /// then −310 m 5 s later, then +75 m, flown both ways between).
+    pub fn arc_to_downwind_joined(&self, p: Vector2<f64>, window_rad: f64) -> f64 {
+        let arc = self.arc_to_downwind(p);
+        if arc > std::f64::consts::TAU - window_rad {
+            0.0
+        } else {
+            arc
+        }
+    }
+
     /// Height lost in one lap of the loiter circle.
     pub fn lap_loss_m(&self) -> f64 {
         2.0 * std::f64::consts::PI * self.loiter_radius_m * self.loiter_slope
@@ -370,12 +386,6 @@ impl LandingGeometry {
     /// Downwind leg that flies off `surplus_m` of height (≥ 0).
     pub fn downwind_for(&self, surplus_m: f64) -> f64 {
         surplus_m.max(0.0) / (self.final_slope + self.downwind_slope)
-    }
-
-    /// Height needed at `p` on the circle to follow it to U' and fly the
-    /// shortest pattern from there.
-    pub fn height_needed_on_circle(&self, p: Vector2<f64>) -> f64 {
-        self.height_needed_for_arc(self.arc_to_downwind(p))
     }
 
     /// Height needed with `arc_rad` of the circle still to fly to U'.
@@ -709,6 +719,12 @@ impl Guidance {
         };
     }
 
+    /// How far before a turn's end point its exit is taken, rad of the
+    /// circle: the carrot's lookahead, within 0.05–0.5.
+    fn exit_window_rad(&self, g: &LandingGeometry) -> f64 {
+        (self.cfg.lookahead_m / g.loiter_radius_m).clamp(0.05, 0.5)
+    }
+
     fn start_direct_final(&mut self, from: Vector2<f64>) {
         self.phase = Phase::Approach;
         self.leg = if self.beside_final(from) {
@@ -885,8 +901,17 @@ impl Guidance {
                 self.phase = Phase::Approach;
                 self.leg = Leg::Final { start_ne_m: start };
             } else if near_circle {
-                self.margin_m
-                    .get_or_insert(h_energy - g.height_needed_on_circle(p));
+                // Against the way the loiter will fly: round the circle, or
+                // across it at once when it cannot afford the way round
+                // (below).
+                let arc = g.arc_to_downwind_joined(p, self.exit_window_rad(&g));
+                let need_round = g.height_needed_for_arc(arc);
+                let need = if h_energy + hyst < need_round {
+                    need_direct
+                } else {
+                    need_round
+                };
+                self.margin_m.get_or_insert(h_energy - need);
                 self.phase = Phase::Loiter;
             }
         }
@@ -894,15 +919,19 @@ impl Guidance {
         // distance to go (one atan2 per step: the planner's hot loop).
         let mut loiter_arc = None;
         if self.phase == Phase::Loiter {
-            let arc = g.arc_to_downwind(p);
+            let window = self.exit_window_rad(&g);
+            let arc = g.arc_to_downwind_joined(p, window);
             loiter_arc = Some(arc);
             let need_on_circle = g.height_needed_for_arc(arc);
-            let window = (self.cfg.lookahead_m / g.loiter_radius_m).clamp(0.05, 0.5);
             if arc > std::f64::consts::PI {
                 self.decided_this_pass = false;
             }
-            if h + hyst < need_on_circle && h + hyst < need_direct() {
-                // Cannot afford the way round: cut across to the final.
+            if h + hyst < need_on_circle {
+                // Cannot afford the way round: cut across to the final now,
+                // with what is left above the direct way for its S-turns.
+                // Why now: waiting until the direct turned marginal too flew
+                // the circle's longer way and arrived with the band's 10 m,
+                // a lap's height from the margin the join was judged on.
                 self.start_direct_final(p);
             } else if arc <= window && !self.decided_this_pass {
                 self.decided_this_pass = true;
@@ -957,7 +986,7 @@ impl Guidance {
                     final_start_ne_m,
                 } => {
                     let arc = g.arc(center_ne_m, p, final_start_ne_m);
-                    let window = (self.cfg.lookahead_m / g.loiter_radius_m).clamp(0.05, 0.5);
+                    let window = self.exit_window_rad(&g);
                     if arc <= window || arc >= 1.5 * std::f64::consts::PI {
                         self.leg = Leg::Final {
                             start_ne_m: final_start_ne_m,

@@ -933,8 +933,7 @@ pub fn evaluate_from(
     SiteEvaluation {
         tailwind_kts,
         crosswind_kts,
-        within_wind_limits: tailwind_kts <= rule.tailwind_max_kts
-            && crosswind_kts <= rule.crosswind_max_kts,
+        within_wind_limits: rule.beyond_limits(tailwind_kts, crosswind_kts).is_none(),
         site: c.name.clone(),
         feasible: verdict.is_none(),
         reason: verdict.as_ref().map(ToString::to_string),

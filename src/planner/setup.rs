@@ -67,6 +67,27 @@ pub struct RunwayWindRule {
     pub risk_weight_s: f64,
 }
 
+impl RunwayWindRule {
+    /// What of a runway's ground wind (tailwind, negative a headwind, and
+    /// crosswind, kt) is beyond the limits, said; `None` within them.
+    pub fn beyond_limits(&self, tailwind_kts: f64, crosswind_kts: f64) -> Option<String> {
+        let mut over = Vec::new();
+        if tailwind_kts > self.tailwind_max_kts {
+            over.push(format!(
+                "tailwind {tailwind_kts:.0} kt beyond the {:.0} kt limit",
+                self.tailwind_max_kts
+            ));
+        }
+        if crosswind_kts > self.crosswind_max_kts {
+            over.push(format!(
+                "crosswind {crosswind_kts:.0} kt beyond the {:.0} kt limit",
+                self.crosswind_max_kts
+            ));
+        }
+        (!over.is_empty()).then(|| over.join(", "))
+    }
+}
+
 impl Setup {
     /// The engine-out setup. The envelope is the tighter of the daemon's and
     /// the profile's; the airspeed floor is the higher of the profile's
