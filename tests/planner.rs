@@ -670,9 +670,24 @@ fn the_ranking_weighs_the_runway_wind_as_a_pilot_does() {
     let said = |t: f64, c: f64| setup.runway_wind.beyond_limits(t, c);
     assert_eq!(
         said(e[0].tailwind_kts, e[0].crosswind_kts).as_deref(),
-        Some("tailwind 15 kt beyond the 10 kt limit")
+        Some(
+            format!(
+                "tailwind {:.1} kt beyond the 10 kt limit",
+                e[0].tailwind_kts
+            )
+            .as_str()
+        )
     );
     assert_eq!(said(e[1].tailwind_kts, e[1].crosswind_kts), None);
+    assert_eq!(
+        said(12.0, 20.0).as_deref(),
+        Some("tailwind 12.0 kt beyond the 10 kt limit, crosswind 20.0 kt beyond the 15 kt limit")
+    );
+    assert_eq!(said(-3.0, 14.9), None);
+    assert!(
+        said(f64::NAN, 0.0).is_some(),
+        "an unknown wind is not within the limits"
+    );
     let rank = |e: &[masc::planner::SiteEvaluation]| {
         masc::planner::rank(&setup, e, &[], |_| true).map(|i| e[i].site.clone())
     };

@@ -121,7 +121,8 @@ pub struct CaseResult {
     /// failure (as the planner saw the wind).
     pub feasible_within_wind_limits: bool,
     /// ... at the failure or at any re-plan before the approach began
-    /// (while the site could still change).
+    /// (while the site could still change; with `executive.pin_site` every
+    /// re-plan is committed, and this is the flag above).
     pub feasible_within_wind_limits_in_glide: bool,
     /// The site chosen at the failure was predicted feasible.
     pub chosen_feasible: bool,

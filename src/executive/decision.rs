@@ -36,11 +36,12 @@
 //!   reverse, which have the same crosswind — up to six switches in one
 //!   glide, and the cases that switched landed safely 56–76 % of the time
 //!   against 86–90 % for those that did not;
-//! - a site flown feasible only beyond the profile's wind limits (no runway
-//!   within them was feasible when it was taken) is left for one within
-//!   them once that has been feasible the re-plans running a switch needs:
-//!   its own verdict never turns against it, so without this rule it was
-//!   flown to a downwind landing with the reciprocal feasible;
+//! - a site flown feasible but beyond the profile's wind limits (taken
+//!   when no runway within them was feasible, or the wind has moved since)
+//!   is left for one within them once that has been feasible the re-plans
+//!   running a switch needs (a site left before: the take-back's): its own
+//!   verdict never turns against it, so without this rule it was flown to
+//!   a downwind landing with the reciprocal feasible;
 //! - a site that has been feasible while flown is never given up for a
 //!   nearest miss unless its own verdict is decisive (the miss above): a
 //!   soft verdict (a thin margin, a share of the wind samples, the crab) on
@@ -301,14 +302,15 @@ impl SiteDecisions {
         }
     }
 
-    /// The flown site is feasible only beyond the wind limits (taken when no
-    /// runway within them was): left for one within them once that has
-    /// been feasible the re-plans running a switch needs. Why: a pilot does
-    /// not land downwind when the reciprocal is there; the choice at the
-    /// failure had no other, but the wind estimate and the height change on
-    /// the way down (built-in seed 111, case 149: a runway within the
-    /// limits feasible on 34 re-plans while one with a tailwind beyond them
-    /// was flown to the end, because the flown site's verdict never turned).
+    /// The flown site is feasible but beyond the wind limits (taken when no
+    /// runway within them was, or the wind has moved since): left for one
+    /// within them once that has been feasible the re-plans running a
+    /// switch needs. Why: a pilot does not land downwind when the
+    /// reciprocal is there; the choice at the failure may have had no
+    /// other, but the wind estimate and the height change on the way down
+    /// (built-in seed 111, case 149: a runway within the limits feasible on
+    /// 34 re-plans while one with a tailwind beyond them was flown to the
+    /// end, because the flown site's verdict never turned).
     fn within_wind_limits_instead(
         &mut self,
         flown: usize,
@@ -327,10 +329,25 @@ impl SiteDecisions {
                     .get(i)
                     .is_some_and(|t| t.feasible_run >= self.runs_needed(t))
         };
-        let Some(to) = best_feasible(&eligible).filter(|&i| eligible(i)) else {
-            return Decision::Stay { why: None };
-        };
         let name = |i: usize| names.get(i).map_or("?", String::as_str);
+        let Some(to) = best_feasible(&eligible).filter(|&i| eligible(i)) else {
+            // One within the limits feasible, not yet robustly: said.
+            let waiting = (0..verdicts.len()).find(|&i| {
+                i != flown && verdicts[i].feasible && verdicts[i].beyond_wind_limits.is_none()
+            });
+            return Decision::Stay {
+                why: waiting.map(|i| {
+                    let t = self.tracks.get(i).copied().unwrap_or_default();
+                    format!(
+                        "keeping {}: {wind}; {} within the wind limits, feasible {} of {} re-plans running",
+                        name(flown),
+                        name(i),
+                        t.feasible_run,
+                        self.runs_needed(&t)
+                    )
+                }),
+            };
+        };
         let taken_back = self.tracks[to].abandoned;
         let why = format!(
             "{}: {wind}; {} within the wind limits{}, feasible {} re-plans running",
@@ -586,11 +603,17 @@ mod tests {
         let short = no(60.0, "lands short by 10 m");
         let mut d = SiteDecisions::new(CLEARLY_BETTER, &[short.clone(), downwind.clone()], 1);
         // when site 0 turns feasible on alternate re-plans (the wind
-        // estimate settling), site 1 is kept: no flip on one re-plan;
+        // estimate settling), site 1 is kept: no flip on one re-plan, and
+        // the message says what it waits for;
         for k in 0..6 {
             let v0 = if k % 2 == 0 { ok() } else { short.clone() };
-            let r = replan(&mut d, 1, &[v0, downwind.clone()]);
-            assert_eq!(r, Decision::Stay { why: None }, "re-plan {k}");
+            match replan(&mut d, 1, &[v0, downwind.clone()]) {
+                Decision::Stay { why: None } if k % 2 == 1 => {}
+                Decision::Stay { why: Some(w) } if k % 2 == 0 => {
+                    assert!(w.contains("feasible 1 of 2 re-plans running"), "{w}")
+                }
+                other => panic!("re-plan {k}: {other:?}"),
+            }
         }
         // then feasible two re-plans running, site 0 is taken, and the
         // message says why.
@@ -599,10 +622,41 @@ mod tests {
             Decision::Stay { .. }
         ));
         match replan(&mut d, 1, &[ok(), downwind.clone()]) {
-            Decision::Switch { to: 0, why, .. } => {
+            Decision::Switch {
+                to: 0,
+                why,
+                taken_back: false,
+            } => {
                 assert!(why.contains("tailwind 14 kt"), "{why}");
-                assert!(why.contains("S0 within the wind limits"), "{why}");
+                assert!(
+                    why.contains("S0 within the wind limits, feasible 2 re-plans running"),
+                    "{why}"
+                );
             }
+            other => panic!("{other:?}"),
+        }
+        // Site 0 left in turn (persistently short), site 1 flown again beyond
+        // the limits: site 0 is taken back only after the take-back's three
+        // re-plans running, and the message says so.
+        for _ in 0..2 {
+            let r = replan(&mut d, 0, &[short.clone(), downwind.clone()]);
+            assert!(matches!(r, Decision::Stay { .. }), "{r:?}");
+        }
+        let r = replan(&mut d, 0, &[short.clone(), downwind.clone()]);
+        assert!(matches!(r, Decision::Switch { to: 1, .. }), "{r:?}");
+        for _ in 0..2 {
+            let r = replan(&mut d, 1, &[ok(), downwind.clone()]);
+            assert!(matches!(r, Decision::Stay { .. }), "{r:?}");
+        }
+        match replan(&mut d, 1, &[ok(), downwind.clone()]) {
+            Decision::Switch {
+                to: 0,
+                why,
+                taken_back: true,
+            } => assert!(
+                why.contains("taken back, feasible 3 re-plans running"),
+                "{why}"
+            ),
             other => panic!("{other:?}"),
         }
         // A runway as far beyond the limits is no reason to leave one.

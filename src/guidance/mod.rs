@@ -363,8 +363,11 @@ impl LandingGeometry {
     }
 
     /// [`LandingGeometry::arc_to_downwind`] as the loiter joins and flies
-    /// the circle: up to `window_rad` past U' is at U' (0), where the
-    /// downwind leg begins a few metres late, not a lap away. Why: an
+    /// the circle: up to `window_rad` past U' (the exit window, at most the
+    /// carrot's lookahead: 150 m in masc.toml) is at U' (0), where the
+    /// downwind leg begins that much late, not a lap away; the arc past U'
+    /// is not charged (up to about that arc's height at the loiter's
+    /// slope, some 20 m at 150 m). Why: an
     /// aircraft reaching the circle near U' crossed the join ring on either
     /// side of it from one re-plan to the next, and its prediction jumped by
     /// a lap's height (built-in seed 111, case 128: a site's margin +58 m,
@@ -707,7 +710,9 @@ impl Guidance {
     }
 
     /// Energy surplus when the loiter was entered (or the approach begun
-    /// without one), m of height; `None` before that.
+    /// without one), m of height, against the way it flies from there:
+    /// round the circle, or across it when the join cannot afford the way
+    /// round; `None` before that.
     pub fn margin_m(&self) -> Option<f64> {
         self.margin_m
     }

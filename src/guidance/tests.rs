@@ -342,6 +342,29 @@ fn joining_the_circle_just_past_the_downwind_point_takes_the_leg_not_a_lap() {
             "{metres} m: margin {margin}"
         );
     }
+    // Beyond the exit window past U' the way round is a lap: too dear for
+    // the surplus, the loiter cuts across instead.
+    let window_m = (cfg().lookahead_m / geo.loiter_radius_m).clamp(0.05, 0.5) * geo.loiter_radius_m;
+    for metres in [window_m + 10.0, window_m + 60.0] {
+        let p = [1.0, -1.0]
+            .into_iter()
+            .map(|sign| on_circle(sign * metres / geo.loiter_radius_m))
+            .find(|&p| geo.arc_to_downwind(p) > std::f64::consts::PI)
+            .unwrap();
+        let mut gd = Guidance::new(geo, &start, cfg());
+        let s = at(
+            p.x,
+            p.y,
+            geo.cutoff_height_m + surplus,
+            std::f64::consts::PI,
+        );
+        gd.update(&s, [0.0, 0.0], &g);
+        assert!(
+            matches!(gd.leg(), Leg::Intercept { .. } | Leg::Final { .. }),
+            "{metres} m past U': {:?}",
+            gd.leg()
+        );
+    }
 }
 
 #[test]
@@ -367,6 +390,11 @@ fn joining_the_circle_too_low_for_the_way_round_cuts_across_with_the_surplus() {
     // then it cuts across to the final at once, and its margin is what it
     // has above that way (more than above z_a), not a lap's deficit.
     assert_eq!(out.phase, Phase::Approach, "{:?}", gd.leg());
+    assert!(
+        matches!(gd.leg(), Leg::Intercept { .. } | Leg::Final { .. }),
+        "{:?}",
+        gd.leg()
+    );
     let margin = gd.margin_m().unwrap();
     assert!(margin > 0.5 * geo.lap_loss_m(), "margin {margin}");
 }

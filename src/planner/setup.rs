@@ -69,18 +69,19 @@ pub struct RunwayWindRule {
 
 impl RunwayWindRule {
     /// What of a runway's ground wind (tailwind, negative a headwind, and
-    /// crosswind, kt) is beyond the limits, said; `None` within them.
+    /// crosswind, kt) is beyond the limits, said; `None` within them. A
+    /// wind that is not a number is beyond them (nothing is known).
     pub fn beyond_limits(&self, tailwind_kts: f64, crosswind_kts: f64) -> Option<String> {
         let mut over = Vec::new();
-        if tailwind_kts > self.tailwind_max_kts {
+        if tailwind_kts.is_nan() || tailwind_kts > self.tailwind_max_kts {
             over.push(format!(
-                "tailwind {tailwind_kts:.0} kt beyond the {:.0} kt limit",
+                "tailwind {tailwind_kts:.1} kt beyond the {} kt limit",
                 self.tailwind_max_kts
             ));
         }
-        if crosswind_kts > self.crosswind_max_kts {
+        if crosswind_kts.is_nan() || crosswind_kts > self.crosswind_max_kts {
             over.push(format!(
-                "crosswind {crosswind_kts:.0} kt beyond the {:.0} kt limit",
+                "crosswind {crosswind_kts:.1} kt beyond the {} kt limit",
                 self.crosswind_max_kts
             ));
         }
