@@ -299,26 +299,55 @@ fn the_spiral_ends_at_the_downwind_point_with_a_stretch_for_the_surplus() {
     assert_eq!(gd2.update(&high, [0.0, 0.0], &g).phase, Phase::Loiter);
 }
 
-#[test]
-fn joining_the_circle_just_past_the_downwind_point_takes_the_leg_not_a_lap() {
-    // Given a glide cruising to its circle with 100 m above z_a,
+/// A glide from far away, its geometry, and the point `metres` along its
+/// circle past U' (negative: before it).
+fn joining_the_circle() -> (
+    GliderParams,
+    GliderState,
+    LandingGeometry,
+    impl Fn(f64) -> Vector2<f64>,
+) {
     let g = glider();
     let start = at(-8000.0, 3000.0, 2500.0, 0.0);
     let geo = LandingGeometry::new(runway(), &start, [0.0, 0.0], &g, &cfg());
-    let (c, u2) = (geo.loiter_center_ne_m, geo.downwind_start_ne_m);
-    let on_circle = |rad: f64| {
-        let r = u2 - c;
-        let (sin, cos) = rad.sin_cos();
-        c + Vector2::new(r.x * cos - r.y * sin, r.x * sin + r.y * cos)
+    let past_u2 = move |metres: f64| {
+        let (c, r) = (
+            geo.loiter_center_ne_m,
+            geo.downwind_start_ne_m - geo.loiter_center_ne_m,
+        );
+        let rotated = |rad: f64| {
+            let (sin, cos) = rad.sin_cos();
+            c + Vector2::new(r.x * cos - r.y * sin, r.x * sin + r.y * cos)
+        };
+        // The turn's way round: past U' the arc left to it is most of a lap.
+        let rad = metres.abs() / geo.loiter_radius_m;
+        let past = [rad, -rad]
+            .into_iter()
+            .map(rotated)
+            .find(|&p| geo.arc_to_downwind(p) > std::f64::consts::PI)
+            .unwrap();
+        let before = [rad, -rad]
+            .into_iter()
+            .map(rotated)
+            .find(|&p| geo.arc_to_downwind(p) <= std::f64::consts::PI)
+            .unwrap();
+        if metres >= 0.0 {
+            past
+        } else {
+            before
+        }
     };
+    (g, start, geo, past_u2)
+}
+
+#[test]
+fn joining_the_circle_just_past_the_downwind_point_takes_the_leg_not_a_lap() {
+    // Given a glide cruising to its circle with 100 m above z_a,
+    let (g, start, geo, past_u2) = joining_the_circle();
     let surplus = 100.0;
     let expected = surplus / (geo.final_slope + geo.downwind_slope);
-    // when it reaches the circle a few metres before U' or after it (the
-    // join point of a cruise that arrives nearly along the circle there
-    // falls on either side from one re-plan to the next),
-    for metres in [-20.0, -8.0, -1.0, 1.0, 8.0, 20.0] {
-        let p = on_circle(metres / geo.loiter_radius_m);
-        let arc = geo.arc_to_downwind(p);
+    let join = |metres: f64| {
+        let p = past_u2(metres);
         let mut gd = Guidance::new(geo, &start, cfg());
         let s = at(
             p.x,
@@ -326,10 +355,17 @@ fn joining_the_circle_just_past_the_downwind_point_takes_the_leg_not_a_lap() {
             geo.cutoff_height_m + surplus,
             std::f64::consts::PI,
         );
-        let out = gd.update(&s, [0.0, 0.0], &g);
+        let phase = gd.update(&s, [0.0, 0.0], &g).phase;
+        (gd, phase)
+    };
+    // when it reaches the circle a few metres before U' or after it (the
+    // join point of a cruise that arrives nearly along the circle there
+    // falls on either side from one re-plan to the next),
+    for metres in [-20.0, -8.0, -1.0, 1.0, 8.0, 20.0] {
+        let (gd, phase) = join(metres);
         // then it is the same pattern either way: the downwind leg for the
         // surplus, and the same margin, not one a lap's height lower.
-        assert_eq!(out.phase, Phase::Approach, "{metres} m: arc {arc}");
+        assert_eq!(phase, Phase::Approach, "{metres} m");
         match gd.leg() {
             Leg::Downwind { length_m } => {
                 assert!((length_m - expected).abs() < 1e-6, "{metres} m: {length_m}")
@@ -346,19 +382,7 @@ fn joining_the_circle_just_past_the_downwind_point_takes_the_leg_not_a_lap() {
     // the surplus, the loiter cuts across instead.
     let window_m = (cfg().lookahead_m / geo.loiter_radius_m).clamp(0.05, 0.5) * geo.loiter_radius_m;
     for metres in [window_m + 10.0, window_m + 60.0] {
-        let p = [1.0, -1.0]
-            .into_iter()
-            .map(|sign| on_circle(sign * metres / geo.loiter_radius_m))
-            .find(|&p| geo.arc_to_downwind(p) > std::f64::consts::PI)
-            .unwrap();
-        let mut gd = Guidance::new(geo, &start, cfg());
-        let s = at(
-            p.x,
-            p.y,
-            geo.cutoff_height_m + surplus,
-            std::f64::consts::PI,
-        );
-        gd.update(&s, [0.0, 0.0], &g);
+        let (gd, _) = join(metres);
         assert!(
             matches!(gd.leg(), Leg::Intercept { .. } | Leg::Final { .. }),
             "{metres} m past U': {:?}",
@@ -370,26 +394,16 @@ fn joining_the_circle_just_past_the_downwind_point_takes_the_leg_not_a_lap() {
 #[test]
 fn joining_the_circle_too_low_for_the_way_round_cuts_across_with_the_surplus() {
     // Given a glide cruising to its circle,
-    let g = glider();
-    let start = at(-8000.0, 3000.0, 2500.0, 0.0);
-    let geo = LandingGeometry::new(runway(), &start, [0.0, 0.0], &g, &cfg());
-    let (c, u2) = (geo.loiter_center_ne_m, geo.downwind_start_ne_m);
+    let (g, start, geo, past_u2) = joining_the_circle();
     // when it joins the circle a little after U' (most of a lap to go
     // round) with half a lap's height above z_a,
-    let p = [0.6, -0.6]
-        .into_iter()
-        .map(|rad: f64| {
-            let (r, (sin, cos)) = (u2 - c, rad.sin_cos());
-            c + Vector2::new(r.x * cos - r.y * sin, r.x * sin + r.y * cos)
-        })
-        .find(|&p| geo.arc_to_downwind(p) > std::f64::consts::PI)
-        .unwrap();
+    let p = past_u2(0.6 * geo.loiter_radius_m);
     let h = geo.cutoff_height_m + 0.5 * geo.lap_loss_m();
     let mut gd = Guidance::new(geo, &start, cfg());
     let out = gd.update(&at(p.x, p.y, h, 0.0), [0.0, 0.0], &g);
     // then it cuts across to the final at once, and its margin is what it
     // has above that way (more than above z_a), not a lap's deficit.
-    assert_eq!(out.phase, Phase::Approach, "{:?}", gd.leg());
+    assert_eq!(out.phase, Phase::Approach);
     assert!(
         matches!(gd.leg(), Leg::Intercept { .. } | Leg::Final { .. }),
         "{:?}",
