@@ -710,9 +710,7 @@ impl Guidance {
     }
 
     /// Energy surplus when the loiter was entered (or the approach begun
-    /// without one), m of height, against the way it flies from there:
-    /// round the circle, or across it when the join cannot afford the way
-    /// round; `None` before that.
+    /// without one), m of height; `None` before that.
     pub fn margin_m(&self) -> Option<f64> {
         self.margin_m
     }
@@ -906,17 +904,9 @@ impl Guidance {
                 self.phase = Phase::Approach;
                 self.leg = Leg::Final { start_ne_m: start };
             } else if near_circle {
-                // Against the way the loiter will fly: round the circle, or
-                // across it at once when it cannot afford the way round
-                // (below).
                 let arc = g.arc_to_downwind_joined(p, self.exit_window_rad(&g));
-                let need_round = g.height_needed_for_arc(arc);
-                let need = if h_energy + hyst < need_round {
-                    need_direct
-                } else {
-                    need_round
-                };
-                self.margin_m.get_or_insert(h_energy - need);
+                self.margin_m
+                    .get_or_insert(h_energy - g.height_needed_for_arc(arc));
                 self.phase = Phase::Loiter;
             }
         }
@@ -931,12 +921,12 @@ impl Guidance {
             if arc > std::f64::consts::PI {
                 self.decided_this_pass = false;
             }
-            if h + hyst < need_on_circle {
-                // Cannot afford the way round: cut across to the final now,
-                // with what is left above the direct way for its S-turns.
-                // Why now: waiting until the direct turned marginal too flew
-                // the circle's longer way and arrived with the band's 10 m,
-                // a lap's height from the margin the join was judged on.
+            if h + hyst < need_on_circle && h + hyst < need_direct() {
+                // Cannot afford the way round: cut across to the final.
+                // (Cutting across as soon as the way round is beyond reach
+                // was tried: on JSBSim seed 121 it undid "one more lap"
+                // decisions in sinking air and arrived a lap high, decisive
+                // switches 5 -> 18 of 100 cases.)
                 self.start_direct_final(p);
             } else if arc <= window && !self.decided_this_pass {
                 self.decided_this_pass = true;

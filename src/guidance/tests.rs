@@ -378,39 +378,12 @@ fn joining_the_circle_just_past_the_downwind_point_takes_the_leg_not_a_lap() {
             "{metres} m: margin {margin}"
         );
     }
-    // Beyond the exit window past U' the way round is a lap: too dear for
-    // the surplus, the loiter cuts across instead.
+    // Beyond the exit window past U' the way round is a lap, and charged.
     let window_m = (cfg().lookahead_m / geo.loiter_radius_m).clamp(0.05, 0.5) * geo.loiter_radius_m;
-    for metres in [window_m + 10.0, window_m + 60.0] {
-        let (gd, _) = join(metres);
-        assert!(
-            matches!(gd.leg(), Leg::Intercept { .. } | Leg::Final { .. }),
-            "{metres} m past U': {:?}",
-            gd.leg()
-        );
-    }
-}
-
-#[test]
-fn joining_the_circle_too_low_for_the_way_round_cuts_across_with_the_surplus() {
-    // Given a glide cruising to its circle,
-    let (g, start, geo, past_u2) = joining_the_circle();
-    // when it joins the circle a little after U' (most of a lap to go
-    // round) with half a lap's height above z_a,
-    let p = past_u2(0.6 * geo.loiter_radius_m);
-    let h = geo.cutoff_height_m + 0.5 * geo.lap_loss_m();
-    let mut gd = Guidance::new(geo, &start, cfg());
-    let out = gd.update(&at(p.x, p.y, h, 0.0), [0.0, 0.0], &g);
-    // then it cuts across to the final at once, and its margin is what it
-    // has above that way (more than above z_a), not a lap's deficit.
-    assert_eq!(out.phase, Phase::Approach);
-    assert!(
-        matches!(gd.leg(), Leg::Intercept { .. } | Leg::Final { .. }),
-        "{:?}",
-        gd.leg()
-    );
+    let (gd, phase) = join(window_m + 10.0);
+    assert_eq!(phase, Phase::Loiter);
     let margin = gd.margin_m().unwrap();
-    assert!(margin > 0.5 * geo.lap_loss_m(), "margin {margin}");
+    assert!(margin < surplus - 0.5 * geo.lap_loss_m(), "margin {margin}");
 }
 
 #[test]
