@@ -933,7 +933,7 @@ pub fn evaluate_from(
     SiteEvaluation {
         tailwind_kts,
         crosswind_kts,
-        within_wind_limits: rule.beyond_limits(tailwind_kts, crosswind_kts).is_none(),
+        within_wind_limits: rule.within_limits(tailwind_kts, crosswind_kts),
         site: c.name.clone(),
         feasible: verdict.is_none(),
         reason: verdict.as_ref().map(ToString::to_string),

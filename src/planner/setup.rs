@@ -68,6 +68,13 @@ pub struct RunwayWindRule {
 }
 
 impl RunwayWindRule {
+    /// Whether a runway's ground wind is within the limits (a wind that is
+    /// not a number is not): what [`RunwayWindRule::beyond_limits`] says
+    /// `None` to, without the words (the planner's per-site flag).
+    pub fn within_limits(&self, tailwind_kts: f64, crosswind_kts: f64) -> bool {
+        tailwind_kts <= self.tailwind_max_kts && crosswind_kts <= self.crosswind_max_kts
+    }
+
     /// What of a runway's ground wind (tailwind, negative a headwind, and
     /// crosswind, kt) is beyond the limits, said; `None` within them. A
     /// wind that is not a number is beyond them (nothing is known).
