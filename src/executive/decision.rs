@@ -82,7 +82,21 @@ pub struct Verdict {
     /// The runway's ground wind beyond the profile's limits, said (`None`
     /// within them).
     pub beyond_wind_limits: Option<String>,
+    /// Infeasible on the crab at touchdown alone (the crosswind).
+    pub on_crab: bool,
+    /// The runway's crosswind, kt (unsigned; NaN: not known).
+    pub crosswind_kts: f64,
 }
+
+/// Against a flown site infeasible on its crab at touchdown alone, a site
+/// is switched to only with this much less crosswind, kt. Why: the crab is
+/// the crosswind's (about 0.66° a knot at touchdown, JSBSim campaigns), the
+/// same on a runway and on its reciprocal; the fast-time touchdowns put
+/// it on either side of the 10° limit from one re-plan to the next, and
+/// the glide went back and forth between the two ends of one strip, one
+/// of them with 20 kt of tailwind (built-in seed 131, case 162: three
+/// switches, landed downwind at 17 kt). Two knots less is 1.3° less crab.
+pub const CRAB_SWITCH_CROSSWIND_GAIN_KTS: f64 = 2.0;
 
 /// The loiter over the site flown, when the aircraft is in it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -224,7 +238,9 @@ impl SiteDecisions {
         let clearly_better = |i: usize| {
             tracks.get(i).is_some_and(|t| {
                 decisive
-                    || (t.feasible_run >= self.runs_needed(t) && self.gain_met(&verdicts[i], v))
+                    || (t.feasible_run >= self.runs_needed(t)
+                        && self.gain_met(&verdicts[i], v)
+                        && Self::less_crosswind(&verdicts[i], v))
             })
         };
         let eligible = |i: usize| feasible_other(i) && clearly_better(i);
@@ -371,6 +387,14 @@ impl SiteDecisions {
         }
     }
 
+    /// Whether `to` has clearly less crosswind than `flown`, when that is
+    /// what `flown` fails on (its crab alone; see
+    /// [`CRAB_SWITCH_CROSSWIND_GAIN_KTS`]); else there is nothing to weigh.
+    /// A crosswind not known is not less.
+    fn less_crosswind(to: &Verdict, flown: &Verdict) -> bool {
+        !flown.on_crab || to.crosswind_kts <= flown.crosswind_kts - CRAB_SWITCH_CROSSWIND_GAIN_KTS
+    }
+
     /// Why feasible site `other` is not switched to, for the messages.
     fn not_better_why(&self, other: usize, flown: &Verdict, verdicts: &[Verdict]) -> String {
         let to = &verdicts[other];
@@ -379,6 +403,10 @@ impl SiteDecisions {
                 "a safe landing {:.0} % against {:.0} %",
                 100.0 * p_to,
                 100.0 * p_flown
+            ),
+            _ if !Self::less_crosswind(to, flown) => format!(
+                "crosswind {:.1} kt against {:.1} kt: the same crab",
+                to.crosswind_kts, flown.crosswind_kts
             ),
             _ => {
                 let t = self.tracks.get(other).copied().unwrap_or_default();
@@ -437,6 +465,8 @@ mod tests {
             safe_probability: None,
             on_probability: false,
             beyond_wind_limits: None,
+            on_crab: false,
+            crosswind_kts: 0.0,
         }
     }
 
@@ -448,6 +478,8 @@ mod tests {
             safe_probability: None,
             on_probability: false,
             beyond_wind_limits: None,
+            on_crab: false,
+            crosswind_kts: 0.0,
         }
     }
 
@@ -575,7 +607,11 @@ mod tests {
         }
         // A nominal verdict (the crab) is not weighed against probabilities:
         // a robustly feasible site less likely to land is taken.
-        let crab = with_p(no(11.0, "crosswind: +11° of crab at touchdown"), 0.875);
+        let crab = Verdict {
+            on_crab: true,
+            crosswind_kts: 12.0,
+            ..with_p(no(11.0, "crosswind: +11° of crab at touchdown"), 0.875)
+        };
         let mut d = SiteDecisions::new(CLEARLY_BETTER, &[half.clone(), crab.clone()], 1);
         let _ = replan(&mut d, 1, &[half.clone(), crab.clone()]);
         assert!(matches!(
@@ -590,6 +626,57 @@ mod tests {
             Decision::Switch { to: 0, why, .. } => assert!(why.contains("decisive"), "{why}"),
             other => panic!("{other:?}"),
         }
+    }
+
+    #[test]
+    fn a_crab_verdict_is_not_left_for_a_runway_with_the_same_crosswind() {
+        // Given site 1 flown into the wind, infeasible on its crab alone in
+        // 12 kt of crosswind, and site 0, its reciprocal (the same 12 kt
+        // across, and a tailwind), feasible on every re-plan (its
+        // fast-time touchdown crabbed just under the limit),
+        let crab = Verdict {
+            on_crab: true,
+            crosswind_kts: 12.0,
+            ..no(10.3, "crosswind: +10° of crab at touchdown")
+        };
+        let reciprocal = Verdict {
+            crosswind_kts: 12.0,
+            ..ok()
+        };
+        let mut d = SiteDecisions::new(CLEARLY_BETTER, &[reciprocal.clone(), crab.clone()], 1);
+        // when the re-plans go on saying so,
+        for k in 0..6 {
+            // then site 1 is kept, and the message says why: the switch
+            // would not change the crab;
+            match replan(&mut d, 1, &[reciprocal.clone(), crab.clone()]) {
+                Decision::Stay { why: Some(why) } => assert!(
+                    k < 2 || why.contains("crosswind 12.0 kt against 12.0 kt: the same crab"),
+                    "re-plan {k}: {why}"
+                ),
+                other => panic!("re-plan {k}: {other:?}"),
+            }
+        }
+        // but a runway with 2 kt less crosswind is switched to
+        let less = Verdict {
+            crosswind_kts: 10.0,
+            ..ok()
+        };
+        match replan(&mut d, 1, &[less, crab.clone()]) {
+            Decision::Switch { to: 0, why, .. } => assert!(why.contains("crab"), "{why}"),
+            other => panic!("{other:?}"),
+        }
+        // and a verdict on anything else than the crab (here the margin)
+        // leaves for the reciprocal as before.
+        let thin = Verdict {
+            crosswind_kts: 12.0,
+            ..no(4.0, "arrival margin 46 m below the minimum 50 m")
+        };
+        let mut d = SiteDecisions::new(CLEARLY_BETTER, &[reciprocal.clone(), thin.clone()], 1);
+        let _ = replan(&mut d, 1, &[reciprocal.clone(), thin.clone()]);
+        assert!(matches!(
+            replan(&mut d, 1, &[reciprocal, thin]),
+            Decision::Switch { to: 0, .. }
+        ));
     }
 
     #[test]

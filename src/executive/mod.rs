@@ -709,6 +709,11 @@ impl Executive {
                 ),
                 beyond_wind_limits: wind_rule
                     .and_then(|w| w.beyond_limits(e.tailwind_kts, e.crosswind_kts)),
+                on_crab: matches!(
+                    e.infeasible,
+                    Some(crate::planner::Infeasible::CrosswindTooStrong { .. })
+                ),
+                crosswind_kts: e.crosswind_kts,
             })
             .collect();
         (rules, verdicts)
