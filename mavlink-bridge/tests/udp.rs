@@ -412,6 +412,38 @@ fn jsbsim_over_udp_flies_the_paper_table_2_within_the_criteria() {
     fly_paper_over_udp(&["paper-t2-"], 5);
 }
 
+/// Paper flights over UDP flown at once. Paced by the bridge at 8×, one
+/// keeps about a quarter of a core busy (the bridge, JSBSim and the
+/// daemon: 107 s of CPU in 422 s of wall time for Table 2's five, flown
+/// one after the other), so one at a time left the suite waiting on
+/// idle cores for most of its last eight minutes; three at once keep
+/// under one core, beside the other tests' one.
+const PAPER_FLIGHTS_AT_ONCE: usize = 3;
+
+/// `fly(item)` for every item, up to `at_once` of them at a time, the
+/// results in the items' order.
+fn fly_at_once<T: Sync, R: Send>(
+    items: &[T],
+    at_once: usize,
+    fly: impl Fn(&T) -> R + Sync,
+) -> Vec<R> {
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let done = std::sync::Mutex::new(Vec::with_capacity(items.len()));
+    std::thread::scope(|s| {
+        for _ in 0..at_once.max(1) {
+            s.spawn(|| loop {
+                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let Some(item) = items.get(i) else { break };
+                let r = fly(item);
+                done.lock().unwrap().push((i, r));
+            });
+        }
+    });
+    let mut done = done.into_inner().unwrap();
+    done.sort_by_key(|(i, _)| *i);
+    done.into_iter().map(|(_, r)| r).collect()
+}
+
 /// The paper's scenarios whose file names start with one of `prefixes`
 /// (`count` of them) on JSBSim's c172p, the two programs as a user runs
 /// them over loopback UDP (the validation issue's integration test), each
@@ -430,11 +462,8 @@ fn fly_paper_over_udp(prefixes: &[&str], count: usize) {
         })
         .collect();
     assert_eq!(files.len(), count);
-    println!("{}", common::PAPER_TABLE_HEADER);
-    let mut failures = Vec::new();
-    for file in files {
-        let sc = masc::params::Scenario::load(&file).unwrap();
-        let f = fly_sim_with(
+    let flights = fly_at_once(&files, PAPER_FLIGHTS_AT_ONCE, |file| {
+        fly_sim_with(
             file.to_str().unwrap(),
             "params/masc.toml",
             "ardupilot",
@@ -450,7 +479,12 @@ fn fly_paper_over_udp(prefixes: &[&str], count: usize) {
             // As the in-process paper test (jsbsim.rs): in JSBSim's own
             // Milspec turbulence weather 1 and 3 land short (the README).
             &["--jsbsim-turbulence", "masc"],
-        );
+        )
+    });
+    println!("{}", common::PAPER_TABLE_HEADER);
+    let mut failures = Vec::new();
+    for (file, f) in files.iter().zip(flights) {
+        let sc = masc::params::Scenario::load(file).unwrap();
         check_report_schema(&f.report);
         assert_eq!(f.report["backend"], "jsbsim");
         let r = &f.report;
