@@ -27,7 +27,9 @@
 //!   verdict waives both, and a left site's take-back run: any site feasible
 //!   now beats the miss). A nominal verdict (a thin margin, the crab) is
 //!   not weighed against probabilities: on the built-in plant those
-//!   switches landed. Why: on JSBSim (seed 21
+//!   switches landed; and against a flown site refused on its crab at
+//!   touchdown alone, only with [`CRAB_SWITCH_CROSSWIND_GAIN_KTS`] less
+//!   crosswind (its reciprocal has the same crab). Why: on JSBSim (seed 21
 //!   and 22, development) the switches that remained after the persistence
 //!   rule were mostly pairs of sites whose verdicts flickered in turn —
 //!   "lands safely in only 38 % of the wind samples" against a threshold of
