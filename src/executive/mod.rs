@@ -2,7 +2,7 @@
 //!
 //! Top level: Monitoring → Planning → Gliding(phase) → Landed, and
 //! HandedBack from any of them. Underneath, who commands the aircraft
-//! ([`Authority`]): nobody, priming (PX4: setpoints before the switch),
+//! (`Authority`): nobody, priming (PX4: setpoints before the switch),
 //! requesting the guided mode, in control, or suspended (link lost or
 //! telemetry stale — the autopilot's own failsafe flies).
 //!

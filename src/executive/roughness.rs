@@ -149,7 +149,7 @@ impl AirRoughness {
     }
 
     /// [`AirRoughness::sigma_mps`] as it was at `t_s` (the newest sample at
-    /// or before it, up to [`HISTORY_S`] back; `None` before that).
+    /// or before it, up to `HISTORY_S` back; `None` before that).
     pub fn sigma_mps_as_of(&self, t_s: f64) -> Option<f64> {
         let &(_, sum_sq, weight_s) = self.history.iter().rev().find(|h| h.0 <= t_s)?;
         Self::sigma(sum_sq, weight_s)

@@ -596,7 +596,7 @@ impl Candidate {
 
     /// A field (open ground with no runway of its own, a rally point's)
     /// centred on `centre_ne_m`, laid along `heading_rad`: landed that way
-    /// (`name`) and the other ("<name> (reverse)"), as a strip landable
+    /// (`name`) and the other ("`<name> (reverse)`"), as a strip landable
     /// both ways.
     pub fn both_ways_on_field(
         name: &str,
@@ -637,7 +637,7 @@ impl Candidate {
     }
 
     /// The site as a candidate, and, for a site that may be landed the other
-    /// way, the same strip from its far end ("<name> (reverse)").
+    /// way, the same strip from its far end ("`<name> (reverse)`").
     pub fn all_from_site(
         site: &crate::params::Site,
         frame: &crate::geo::LocalFrame,
