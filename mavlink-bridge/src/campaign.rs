@@ -679,7 +679,7 @@ pub struct CalibrationPoint {
 /// (`(share, safe)`, one per flight; the outcome is the flight's, after any
 /// switch: what the daemon's policy made of that site), the flown safe
 /// rate, shrunk towards the share by
-/// [`CALIBRATION_PRIOR_CASES`] and made monotone by pooling adjacent
+/// `CALIBRATION_PRIOR_CASES` and made monotone by pooling adjacent
 /// violators (isotonic regression), with the ends 0 and 1 added where no
 /// flight had them (1 at the highest rate fitted: no evidence of more).
 pub fn fit_calibration(flights: &[(f64, bool)]) -> Vec<CalibrationPoint> {

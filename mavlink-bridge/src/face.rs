@@ -1,7 +1,7 @@
 //! The autopilot face: what ArduPlane or PX4 would do with the daemon's
 //! messages, as measured (../shared/autopilots/), and the telemetry they
 //! send. It owns the mode, the message intervals, the guided/offboard
-//! semantics and the autopilot's own low-level loops; the [`Plant`] flies.
+//! semantics and the autopilot's own low-level loops; the [`Plant`](crate::plant::Plant) flies.
 //!
 //! ArduPlane facts reproduced: GUIDED is 15; DO_SET_MODE is ACKed, SET_MODE
 //! is not; intervals above 40 Hz are DENIED; SET_ATTITUDE_TARGET only in

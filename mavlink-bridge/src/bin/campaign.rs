@@ -49,11 +49,11 @@ struct Args {
     #[arg(long)]
     python: Option<String>,
     /// Fly only this case (repeatable): the same draw as in the full
-    /// campaign of this seed, its events in <out>/events/.
+    /// campaign of this seed, its events in `<out>/events/`.
     #[arg(long = "case")]
     cases: Vec<usize>,
     /// Also write each case's flight log (truth and autopilot demand,
-    /// 10 Hz) to <out>/logs/campaign-NNN.csv.
+    /// 10 Hz) to `<out>/logs/campaign-NNN.csv`.
     #[arg(long)]
     flight_logs: bool,
     /// Fly the engine running all flight instead (cruise, turns, climbs,
