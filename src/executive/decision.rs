@@ -245,7 +245,17 @@ impl SiteDecisions {
                         && Self::less_crosswind(&verdicts[i], v))
             })
         };
-        let eligible = |i: usize| feasible_other(i) && clearly_better(i);
+        // While a site within the wind limits is feasible, one beyond them
+        // is not switched to on a soft verdict: the glide waits for that
+        // one to be robust (a decisive verdict takes any site feasible now,
+        // the ranking preferring those within the limits). Why: JSBSim seed
+        // 131, case 76, twice: site3 left on its crab for site4's reverse
+        // end, 20 kt of tailwind, itself left 5 s later for site4 within
+        // the limits, feasible then three re-plans running.
+        let within = |i: usize| verdicts[i].beyond_wind_limits.is_none();
+        let within_feasible = (0..verdicts.len()).any(|i| feasible_other(i) && within(i));
+        let wind_ok = |i: usize| decisive || !within_feasible || within(i);
+        let eligible = |i: usize| feasible_other(i) && clearly_better(i) && wind_ok(i);
         if let Some(to) = best_feasible(&eligible).filter(|&i| eligible(i)) {
             let taken_back = self.tracks[to].abandoned;
             let how = if taken_back {
@@ -266,7 +276,8 @@ impl SiteDecisions {
         }
         // Another site is feasible, but not yet clearly better: the flown
         // one is kept, not traded for a nearest miss.
-        if let Some(other) = (0..verdicts.len()).find(|&i| feasible_other(i)) {
+        let waiting = (0..verdicts.len()).find(|&i| feasible_other(i) && within(i));
+        if let Some(other) = waiting.or_else(|| (0..verdicts.len()).find(|&i| feasible_other(i))) {
             return Decision::Stay {
                 why: Some(format!(
                     "keeping {}: {reason} ({persistence}); {} feasible, not clearly better ({})",
@@ -678,6 +689,46 @@ mod tests {
         assert!(matches!(
             replan(&mut d, 1, &[reciprocal, thin]),
             Decision::Switch { to: 0, .. }
+        ));
+    }
+
+    #[test]
+    fn a_runway_beyond_the_wind_limits_is_not_switched_to_while_one_within_them_is_feasible() {
+        // Given site 1 flown, within the wind limits, refused on a thin
+        // margin; site 2 feasible all along but with a tailwind beyond the
+        // limit; site 0 within the limits, infeasible at the failure,
+        let thin = no(5.0, "arrival margin 45 m below the minimum 50 m");
+        let downwind = Verdict {
+            beyond_wind_limits: Some("tailwind 20.2 kt beyond the 10 kt limit".into()),
+            ..ok()
+        };
+        let short = no(60.0, "lands short by 10 m");
+        let start = [short.clone(), thin.clone(), downwind.clone()];
+        let mut d = SiteDecisions::new(CLEARLY_BETTER, &start, 1);
+        let _ = replan(&mut d, 1, &start);
+        // when site 0 turns feasible as site 1's verdict persists, site 2
+        // is not taken: the glide waits for site 0, and says so;
+        let now = [ok(), thin.clone(), downwind.clone()];
+        match replan(&mut d, 1, &now) {
+            Decision::Stay { why: Some(why) } => {
+                assert!(
+                    why.contains("S0 feasible, not clearly better (feasible 1 of 2"),
+                    "{why}"
+                )
+            }
+            other => panic!("{other:?}"),
+        }
+        // then, feasible two re-plans running, site 0 is taken.
+        assert!(matches!(
+            replan(&mut d, 1, &now),
+            Decision::Switch { to: 0, .. }
+        ));
+        // With no site within the limits feasible, site 2 is taken as before.
+        let mut d = SiteDecisions::new(CLEARLY_BETTER, &start, 1);
+        let _ = replan(&mut d, 1, &start);
+        assert!(matches!(
+            replan(&mut d, 1, &start),
+            Decision::Switch { to: 2, .. }
         ));
     }
 
