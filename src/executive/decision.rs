@@ -28,8 +28,9 @@
 //!   now beats the miss). A nominal verdict (a thin margin, the crab) is
 //!   not weighed against probabilities: on the built-in plant those
 //!   switches landed; and against a flown site refused on its crab at
-//!   touchdown alone, only with [`CRAB_SWITCH_CROSSWIND_GAIN_KTS`] less
-//!   crosswind (its reciprocal has the same crab). Why: on JSBSim (seed 21
+//!   touchdown, only with [`CRAB_SWITCH_CROSSWIND_GAIN_KTS`] less
+//!   crosswind (its reciprocal has the same crab), unless the switch takes
+//!   the glide from beyond the wind limits to within them. Why: on JSBSim (seed 21
 //!   and 22, development) the switches that remained after the persistence
 //!   rule were mostly pairs of sites whose verdicts flickered in turn —
 //!   "lands safely in only 38 % of the wind samples" against a threshold of
@@ -44,6 +45,10 @@
 //!   running a switch needs (a site left before: the take-back's): its own
 //!   verdict never turns against it, so without this rule it was flown to
 //!   a downwind landing with the reciprocal feasible;
+//! - on a soft verdict, a site beyond the wind limits is not switched to
+//!   while one within them is feasible and clearly better but for its
+//!   run: the glide waits for that one (a decisive verdict takes any
+//!   site feasible now);
 //! - a site that has been feasible while flown is never given up for a
 //!   nearest miss unless its own verdict is decisive (the miss above): a
 //!   soft verdict (a thin margin, a share of the wind samples, the crab) on
@@ -84,14 +89,18 @@ pub struct Verdict {
     /// The runway's ground wind beyond the profile's limits, said (`None`
     /// within them).
     pub beyond_wind_limits: Option<String>,
-    /// Infeasible on the crab at touchdown alone (the crosswind).
+    /// Refused on the crab at touchdown (the crosswind): the nominal
+    /// flight lands on the runway, within its usable part and width, and
+    /// crabs beyond the limit (the criteria judged after it, the arrival
+    /// margin and the probability, are not reached).
     pub on_crab: bool,
     /// The runway's crosswind, kt (unsigned; NaN: not known).
     pub crosswind_kts: f64,
 }
 
-/// Against a flown site infeasible on its crab at touchdown alone, a site
-/// is switched to only with this much less crosswind, kt. Why: the crab is
+/// Against a flown site refused on its crab at touchdown, a site is
+/// switched to only with this much less crosswind, kt (unless the switch
+/// takes the glide from beyond the wind limits to within them). Why: the crab is
 /// the crosswind's (about 0.66° a knot at touchdown, JSBSim campaigns), the
 /// same on a runway and on its reciprocal; the fast-time touchdowns put
 /// it on either side of the 10° limit from one re-plan to the next, and
@@ -237,24 +246,25 @@ impl SiteDecisions {
         // miss of hundreds of metres (JSBSim seed 101 case 51, flown both
         // ways: taken back after one feasible re-plan it landed; made to
         // wait for three, it went off the runways).
+        let better_verdict =
+            |i: usize| self.gain_met(&verdicts[i], v) && Self::less_crosswind(&verdicts[i], v);
         let clearly_better = |i: usize| {
             tracks.get(i).is_some_and(|t| {
-                decisive
-                    || (t.feasible_run >= self.runs_needed(t)
-                        && self.gain_met(&verdicts[i], v)
-                        && Self::less_crosswind(&verdicts[i], v))
+                decisive || (t.feasible_run >= self.runs_needed(t) && better_verdict(i))
             })
         };
-        // While a site within the wind limits is feasible, one beyond them
-        // is not switched to on a soft verdict: the glide waits for that
-        // one to be robust (a decisive verdict takes any site feasible now,
-        // the ranking preferring those within the limits). Why: JSBSim seed
-        // 131, case 76, twice: site3 left on its crab for site4's reverse
-        // end, 20 kt of tailwind, itself left 5 s later for site4 within
-        // the limits, feasible then three re-plans running.
+        // While a site within the wind limits is feasible and will be
+        // clearly better once robust, one beyond them is not switched to on
+        // a soft verdict: the glide waits for that one (a decisive verdict
+        // takes any site feasible now, the ranking preferring those within
+        // the limits). Why: JSBSim seed 131, case 76, twice: site3 left on
+        // its crab for site4's reverse end, 20 kt of tailwind, itself left
+        // 5 s later for site4 within the limits, feasible then three
+        // re-plans running.
         let within = |i: usize| verdicts[i].beyond_wind_limits.is_none();
-        let within_feasible = (0..verdicts.len()).any(|i| feasible_other(i) && within(i));
-        let wind_ok = |i: usize| decisive || !within_feasible || within(i);
+        let awaited = |i: usize| feasible_other(i) && within(i) && better_verdict(i);
+        let awaiting = (0..verdicts.len()).find(|&i| awaited(i));
+        let wind_ok = |i: usize| decisive || awaiting.is_none() || within(i);
         let eligible = |i: usize| feasible_other(i) && clearly_better(i) && wind_ok(i);
         if let Some(to) = best_feasible(&eligible).filter(|&i| eligible(i)) {
             let taken_back = self.tracks[to].abandoned;
@@ -275,12 +285,17 @@ impl SiteDecisions {
             );
         }
         // Another site is feasible, but not yet clearly better: the flown
-        // one is kept, not traded for a nearest miss.
-        let waiting = (0..verdicts.len()).find(|&i| feasible_other(i) && within(i));
-        if let Some(other) = waiting.or_else(|| (0..verdicts.len()).find(|&i| feasible_other(i))) {
+        // one is kept, not traded for a nearest miss. The message names the
+        // site waited for, and one beyond the limits it holds back.
+        let other = awaiting.or_else(|| (0..verdicts.len()).find(|&i| feasible_other(i)));
+        if let Some(other) = other {
+            let held_back = (0..verdicts.len())
+                .find(|&i| feasible_other(i) && clearly_better(i) && !wind_ok(i))
+                .map(|i| format!("; {} beyond the wind limits", name(i)))
+                .unwrap_or_default();
             return Decision::Stay {
                 why: Some(format!(
-                    "keeping {}: {reason} ({persistence}); {} feasible, not clearly better ({})",
+                    "keeping {}: {reason} ({persistence}); {} feasible, not clearly better ({}){held_back}",
                     name(flown),
                     name(other),
                     self.not_better_why(other, v, verdicts)
@@ -404,8 +419,12 @@ impl SiteDecisions {
     /// what `flown` fails on (its crab alone; see
     /// [`CRAB_SWITCH_CROSSWIND_GAIN_KTS`]); else there is nothing to weigh.
     /// A crosswind not known is not less.
+    /// From beyond the wind limits to within them the limits are the
+    /// reason, whatever the crab (the reciprocal of a downwind end).
     fn less_crosswind(to: &Verdict, flown: &Verdict) -> bool {
-        !flown.on_crab || to.crosswind_kts <= flown.crosswind_kts - CRAB_SWITCH_CROSSWIND_GAIN_KTS
+        !flown.on_crab
+            || (flown.beyond_wind_limits.is_some() && to.beyond_wind_limits.is_none())
+            || to.crosswind_kts <= flown.crosswind_kts - CRAB_SWITCH_CROSSWIND_GAIN_KTS
     }
 
     /// Why feasible site `other` is not switched to, for the messages.
@@ -418,7 +437,7 @@ impl SiteDecisions {
                 100.0 * p_flown
             ),
             _ if !Self::less_crosswind(to, flown) => format!(
-                "crosswind {:.1} kt against {:.1} kt: the same crab",
+                "not {CRAB_SWITCH_CROSSWIND_GAIN_KTS} kt less crosswind: {:.1} kt against {:.1} kt",
                 to.crosswind_kts, flown.crosswind_kts
             ),
             _ => {
@@ -663,21 +682,50 @@ mod tests {
             // would not change the crab;
             match replan(&mut d, 1, &[reciprocal.clone(), crab.clone()]) {
                 Decision::Stay { why: Some(why) } => assert!(
-                    k < 2 || why.contains("crosswind 12.0 kt against 12.0 kt: the same crab"),
+                    k < 2 || why.contains("not 2 kt less crosswind: 12.0 kt against 12.0 kt"),
                     "re-plan {k}: {why}"
                 ),
                 other => panic!("re-plan {k}: {other:?}"),
             }
         }
-        // but a runway with 2 kt less crosswind is switched to
+        // nor one with 1.5 kt less;
+        let little_less = Verdict {
+            crosswind_kts: 10.5,
+            ..ok()
+        };
+        match replan(&mut d, 1, &[little_less, crab.clone()]) {
+            Decision::Stay { why: Some(why) } => {
+                assert!(why.contains("10.5 kt against 12.0 kt"), "{why}")
+            }
+            other => panic!("{other:?}"),
+        }
+        // but a runway with 2 kt less crosswind is switched to;
         let less = Verdict {
             crosswind_kts: 10.0,
             ..ok()
         };
         match replan(&mut d, 1, &[less, crab.clone()]) {
-            Decision::Switch { to: 0, why, .. } => assert!(why.contains("crab"), "{why}"),
+            Decision::Switch { to: 0, why, .. } => {
+                assert!(why.contains("S0 best feasible"), "{why}")
+            }
             other => panic!("{other:?}"),
         }
+        // and a downwind end beyond the limits, refused on its crab, is
+        // left for its reciprocal within them, the same crosswind or not.
+        let downwind_crab = Verdict {
+            beyond_wind_limits: Some("tailwind 20.0 kt beyond the 10 kt limit".into()),
+            ..crab.clone()
+        };
+        let mut d = SiteDecisions::new(
+            CLEARLY_BETTER,
+            &[reciprocal.clone(), downwind_crab.clone()],
+            1,
+        );
+        let _ = replan(&mut d, 1, &[reciprocal.clone(), downwind_crab.clone()]);
+        assert!(matches!(
+            replan(&mut d, 1, &[reciprocal.clone(), downwind_crab]),
+            Decision::Switch { to: 0, .. }
+        ));
         // and a verdict on anything else than the crab (here the margin)
         // leaves for the reciprocal as before.
         let thin = Verdict {
@@ -695,40 +743,51 @@ mod tests {
     #[test]
     fn a_runway_beyond_the_wind_limits_is_not_switched_to_while_one_within_them_is_feasible() {
         // Given site 1 flown, within the wind limits, refused on a thin
-        // margin; site 2 feasible all along but with a tailwind beyond the
-        // limit; site 0 within the limits, infeasible at the failure,
+        // margin; site 0 feasible all along but with a tailwind beyond the
+        // limit (ranked first); site 2 within the limits, infeasible at the
+        // failure,
         let thin = no(5.0, "arrival margin 45 m below the minimum 50 m");
         let downwind = Verdict {
             beyond_wind_limits: Some("tailwind 20.2 kt beyond the 10 kt limit".into()),
             ..ok()
         };
         let short = no(60.0, "lands short by 10 m");
-        let start = [short.clone(), thin.clone(), downwind.clone()];
+        let start = [downwind.clone(), thin.clone(), short.clone()];
         let mut d = SiteDecisions::new(CLEARLY_BETTER, &start, 1);
         let _ = replan(&mut d, 1, &start);
-        // when site 0 turns feasible as site 1's verdict persists, site 2
-        // is not taken: the glide waits for site 0, and says so;
-        let now = [ok(), thin.clone(), downwind.clone()];
+        // when site 2 turns feasible as site 1's verdict persists, site 0
+        // is not taken: the glide waits for site 2, and says so;
+        let now = [downwind.clone(), thin.clone(), ok()];
         match replan(&mut d, 1, &now) {
-            Decision::Stay { why: Some(why) } => {
-                assert!(
-                    why.contains("S0 feasible, not clearly better (feasible 1 of 2"),
-                    "{why}"
-                )
-            }
+            Decision::Stay { why: Some(why) } => assert!(
+                why.contains(
+                    "S2 feasible, not clearly better (feasible 1 of 2 re-plans running); \
+                     S0 beyond the wind limits"
+                ),
+                "{why}"
+            ),
             other => panic!("{other:?}"),
         }
-        // then, feasible two re-plans running, site 0 is taken.
+        // then, feasible two re-plans running, site 2 is taken.
         assert!(matches!(
             replan(&mut d, 1, &now),
-            Decision::Switch { to: 0, .. }
+            Decision::Switch { to: 2, .. }
         ));
-        // With no site within the limits feasible, site 2 is taken as before.
+        // With no site within the limits feasible, site 0 is taken as before;
         let mut d = SiteDecisions::new(CLEARLY_BETTER, &start, 1);
         let _ = replan(&mut d, 1, &start);
         assert!(matches!(
             replan(&mut d, 1, &start),
-            Decision::Switch { to: 2, .. }
+            Decision::Switch { to: 0, .. }
+        ));
+        // and a decisive verdict takes a site feasible now at once: the
+        // ranking's first, here the one beyond the limits (the planner's
+        // ranking puts those within them first).
+        let mut d = SiteDecisions::new(CLEARLY_BETTER, &start, 1);
+        let gone = [downwind.clone(), no(900.0, "lands short by 850 m"), ok()];
+        assert!(matches!(
+            replan(&mut d, 1, &gone),
+            Decision::Switch { to: 0, .. }
         ));
     }
 
