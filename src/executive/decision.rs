@@ -240,9 +240,10 @@ impl SiteDecisions {
         };
         let tracks = &self.tracks;
         let feasible_other = |i: usize| i != flown && verdicts.get(i).is_some_and(|v| v.feasible);
-        // Clearly better: robustly feasible, and more likely to land safely
-        // by the gain. A decisive verdict against the flown site waives
-        // both, and the take-back's run too: any site feasible now beats a
+        // Clearly better: robustly feasible, more likely to land safely by
+        // the gain, and with less crosswind when the crab is the trouble.
+        // A decisive verdict against the flown site waives all three, and
+        // the take-back's run too: any site feasible now beats a
         // miss of hundreds of metres (JSBSim seed 101 case 51, flown both
         // ways: taken back after one feasible re-plan it landed; made to
         // wait for three, it went off the runways).
@@ -416,11 +417,11 @@ impl SiteDecisions {
     }
 
     /// Whether `to` has clearly less crosswind than `flown`, when that is
-    /// what `flown` fails on (its crab alone; see
+    /// what `flown` fails on (its crab; see
     /// [`CRAB_SWITCH_CROSSWIND_GAIN_KTS`]); else there is nothing to weigh.
-    /// A crosswind not known is not less.
-    /// From beyond the wind limits to within them the limits are the
-    /// reason, whatever the crab (the reciprocal of a downwind end).
+    /// A crosswind not known is not less. From beyond the wind limits to
+    /// within them the limits are the reason, whatever the crab (the
+    /// reciprocal of a downwind end).
     fn less_crosswind(to: &Verdict, flown: &Verdict) -> bool {
         !flown.on_crab
             || (flown.beyond_wind_limits.is_some() && to.beyond_wind_limits.is_none())
