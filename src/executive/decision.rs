@@ -98,6 +98,18 @@ pub struct Verdict {
     pub crosswind_kts: f64,
 }
 
+impl Verdict {
+    /// The runway's ground wind within the profile's limits.
+    pub fn within_wind_limits(&self) -> bool {
+        self.beyond_wind_limits.is_none()
+    }
+
+    /// Feasible, and within the wind limits.
+    fn feasible_within_wind_limits(&self) -> bool {
+        self.feasible && self.within_wind_limits()
+    }
+}
+
 /// Against a flown site refused on its crab at touchdown, a site is
 /// switched to only with this much less crosswind, kt (unless the switch
 /// takes the glide from beyond the wind limits to within them). Why: the crab is
@@ -262,7 +274,7 @@ impl SiteDecisions {
         // its crab for site4's reverse end, 20 kt of tailwind, itself left
         // 5 s later for site4 within the limits, feasible then three
         // re-plans running.
-        let within = |i: usize| verdicts[i].beyond_wind_limits.is_none();
+        let within = |i: usize| verdicts[i].within_wind_limits();
         let awaited = |i: usize| feasible_other(i) && within(i) && better_verdict(i);
         let awaiting = (0..verdicts.len()).find(|&i| awaited(i));
         let wind_ok = |i: usize| decisive || awaiting.is_none() || within(i);
@@ -369,7 +381,7 @@ impl SiteDecisions {
             i != flown
                 && verdicts
                     .get(i)
-                    .is_some_and(|v| v.feasible && v.beyond_wind_limits.is_none())
+                    .is_some_and(Verdict::feasible_within_wind_limits)
                 && tracks
                     .get(i)
                     .is_some_and(|t| t.feasible_run >= self.runs_needed(t))
@@ -377,9 +389,8 @@ impl SiteDecisions {
         let name = |i: usize| names.get(i).map_or("?", String::as_str);
         let Some(to) = best_feasible(&eligible).filter(|&i| eligible(i)) else {
             // One within the limits feasible, not yet robustly: said.
-            let waiting = (0..verdicts.len()).find(|&i| {
-                i != flown && verdicts[i].feasible && verdicts[i].beyond_wind_limits.is_none()
-            });
+            let waiting = (0..verdicts.len())
+                .find(|&i| i != flown && verdicts[i].feasible_within_wind_limits());
             return Decision::Stay {
                 why: waiting.map(|i| {
                     let t = self.tracks.get(i).copied().unwrap_or_default();
@@ -424,7 +435,7 @@ impl SiteDecisions {
     /// reciprocal of a downwind end).
     fn less_crosswind(to: &Verdict, flown: &Verdict) -> bool {
         !flown.on_crab
-            || (flown.beyond_wind_limits.is_some() && to.beyond_wind_limits.is_none())
+            || (!flown.within_wind_limits() && to.within_wind_limits())
             || to.crosswind_kts <= flown.crosswind_kts - CRAB_SWITCH_CROSSWIND_GAIN_KTS
     }
 

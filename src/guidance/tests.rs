@@ -321,21 +321,11 @@ fn joining_the_circle() -> (
         };
         // The turn's way round: past U' the arc left to it is most of a lap.
         let rad = metres.abs() / geo.loiter_radius_m;
-        let past = [rad, -rad]
+        [rad, -rad]
             .into_iter()
             .map(rotated)
-            .find(|&p| geo.arc_to_downwind(p) > std::f64::consts::PI)
-            .unwrap();
-        let before = [rad, -rad]
-            .into_iter()
-            .map(rotated)
-            .find(|&p| geo.arc_to_downwind(p) <= std::f64::consts::PI)
-            .unwrap();
-        if metres >= 0.0 {
-            past
-        } else {
-            before
-        }
+            .find(|&p| (geo.arc_to_downwind(p) > std::f64::consts::PI) == (metres >= 0.0))
+            .unwrap()
     };
     (g, start, geo, past_u2)
 }
