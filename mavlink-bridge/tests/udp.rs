@@ -406,53 +406,10 @@ fn jsbsim_over_udp_flies_the_paper_tables_1_and_3_within_the_criteria() {
 }
 
 /// The paper's Table 2 (wind, turbulence, gusts, shear) on JSBSim over UDP
-/// (a test of its own: a failure says which half).
+/// (a test of its own so the two halves fly on both cores).
 #[test]
 fn jsbsim_over_udp_flies_the_paper_table_2_within_the_criteria() {
     fly_paper_over_udp(&["paper-t2-"], 5);
-}
-
-/// Paper flights over UDP flown at once. Paced by the bridge at 8×, one
-/// keeps about a quarter of a core busy (the bridge, JSBSim and the
-/// daemon: 107 s of CPU in 422 s of wall time for Table 2's five, flown
-/// one after the other), so one at a time left the suite waiting on
-/// idle cores for most of its last eight minutes; three at once keep
-/// under one core, beside the other tests' one.
-const PAPER_FLIGHTS_AT_ONCE: usize = 3;
-
-/// One paper test's flights at a time in this process: under `cargo test`
-/// (the tests as threads of one process, without nextest's test group)
-/// the two would fly six at once.
-static PAPER_OVER_UDP: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
-/// `fly(item)` for every item, up to `at_once` of them at a time, the
-/// results in the items' order; a flight that panicked is its message.
-fn fly_at_once<T: Sync, R: Send>(
-    items: &[T],
-    at_once: usize,
-    fly: impl Fn(&T) -> R + Sync,
-) -> Vec<Result<R, String>> {
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let done = std::sync::Mutex::new(Vec::with_capacity(items.len()));
-    std::thread::scope(|s| {
-        for _ in 0..at_once.max(1) {
-            s.spawn(|| loop {
-                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                let Some(item) = items.get(i) else { break };
-                let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| fly(item)))
-                    .map_err(|p| {
-                        p.downcast_ref::<String>()
-                            .cloned()
-                            .or_else(|| p.downcast_ref::<&str>().map(|m| m.to_string()))
-                            .unwrap_or_else(|| "panicked".into())
-                    });
-                done.lock().unwrap_or_else(|e| e.into_inner()).push((i, r));
-            });
-        }
-    });
-    let mut done = done.into_inner().unwrap();
-    done.sort_by_key(|(i, _)| *i);
-    done.into_iter().map(|(_, r)| r).collect()
 }
 
 /// The paper's scenarios whose file names start with one of `prefixes`
@@ -473,9 +430,11 @@ fn fly_paper_over_udp(prefixes: &[&str], count: usize) {
         })
         .collect();
     assert_eq!(files.len(), count);
-    let _one_test = PAPER_OVER_UDP.lock().unwrap_or_else(|e| e.into_inner());
-    let flights = fly_at_once(&files, PAPER_FLIGHTS_AT_ONCE, |file| {
-        fly_sim_with(
+    println!("{}", common::PAPER_TABLE_HEADER);
+    let mut failures = Vec::new();
+    for file in files {
+        let sc = masc::params::Scenario::load(&file).unwrap();
+        let f = fly_sim_with(
             file.to_str().unwrap(),
             "params/masc.toml",
             "ardupilot",
@@ -491,19 +450,7 @@ fn fly_paper_over_udp(prefixes: &[&str], count: usize) {
             // As the in-process paper test (jsbsim.rs): in JSBSim's own
             // Milspec turbulence weather 1 and 3 land short (the README).
             &["--jsbsim-turbulence", "masc"],
-        )
-    });
-    println!("{}", common::PAPER_TABLE_HEADER);
-    let mut failures = Vec::new();
-    for (file, f) in files.iter().zip(flights) {
-        let sc = masc::params::Scenario::load(file).unwrap();
-        let f = match f {
-            Ok(f) => f,
-            Err(why) => {
-                failures.push(format!("{}: the flight panicked: {why}", sc.name));
-                continue;
-            }
-        };
+        );
         check_report_schema(&f.report);
         assert_eq!(f.report["backend"], "jsbsim");
         let r = &f.report;
