@@ -399,8 +399,33 @@ fn intended_site(f: &Flown) -> Option<&str> {
     }
 }
 
+// The paper's eleven scenarios fly in process, in lockstep, in every run
+// (`jsbsim.rs`, the same criteria and prediction goal). Over UDP each
+// flight is paced in real time (8×, about 90 s of wall time), so every run
+// flies three of them, the ones that ask most of the two-process path, and
+// all eleven are a command of their own (the README's "Tests"):
+//
+//     cargo nextest run -p mavlink-bridge --test udp --run-ignored only
+
+/// Over UDP in every run: the paper's trial 3 (the lowest airspeed margin of
+/// Table 1 over UDP, 1.07 × stall when the machine was overloaded) and
+/// Table 3's choice among four sites, made from telemetry off the wire.
+#[test]
+fn jsbsim_over_udp_flies_paper_trial_3_and_the_four_sites_within_the_criteria() {
+    fly_paper_over_udp(&["paper-t1-trial3", "paper-t3-"], 2);
+}
+
+/// Over UDP in every run: weather 4, the paper's wind with gusts and shear,
+/// whose landing time is the hardest of the eleven to predict (−2.8 %).
+/// A test of its own so it flies on the other core.
+#[test]
+fn jsbsim_over_udp_flies_paper_weather_4_within_the_criteria() {
+    fly_paper_over_udp(&["paper-t2-weather4"], 1);
+}
+
 /// The paper's Table 1 (and Table 3's start) on JSBSim over UDP.
 #[test]
+#[ignore = "real time, about 9 minutes: run with --run-ignored only"]
 fn jsbsim_over_udp_flies_the_paper_tables_1_and_3_within_the_criteria() {
     fly_paper_over_udp(&["paper-t1-", "paper-t3-"], 6);
 }
@@ -408,6 +433,7 @@ fn jsbsim_over_udp_flies_the_paper_tables_1_and_3_within_the_criteria() {
 /// The paper's Table 2 (wind, turbulence, gusts, shear) on JSBSim over UDP
 /// (a test of its own so the two halves fly on both cores).
 #[test]
+#[ignore = "real time, about 7 minutes: run with --run-ignored only"]
 fn jsbsim_over_udp_flies_the_paper_table_2_within_the_criteria() {
     fly_paper_over_udp(&["paper-t2-"], 5);
 }
