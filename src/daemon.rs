@@ -1,6 +1,7 @@
 //! The daemon's edge: a [`Session`] (pure: frames and ticks in, frames and
 //! events out) and [`run`], the async loop that wires it to a [`Link`], the
-//! clock, the events file and the state snapshot.
+//! clock, and (through the [`crate::recorder`]'s thread) the events file, the
+//! flight log and the state snapshot.
 
 use std::fs::File;
 use std::io::Write;
@@ -27,12 +28,15 @@ use crate::link::{
 };
 use crate::params::{AircraftProfile, DaemonParams, SiteSet};
 use crate::rally::{RallyField, RallySync, SyncEvent};
+use crate::recorder::{self, Recorder, Sinks};
 use crate::telemetry::{TelemetryDecoder, TelemetryEvent, VehicleState};
 
 /// How often timers (heartbeat loss, interval requests) are polled.
 const POLL_PERIOD: Duration = Duration::from_millis(100);
 /// Time the writer task gets to send the hand-back before the loop ends.
 const SHUTDOWN_FLUSH: Duration = Duration::from_millis(200);
+/// How long the end of a run waits for the disk to take the last records.
+const SHUTDOWN_DISK_TIMEOUT: Duration = Duration::from_secs(5);
 /// How often the state is logged and the snapshot rewritten.
 const REPORT_PERIOD: Duration = Duration::from_secs(1);
 /// Link health goes to the log this often.
@@ -826,7 +830,7 @@ pub async fn run(
     shutdown: impl std::future::Future<Output = ()>,
     mut outputs: Outputs,
 ) -> Result<Session, DaemonError> {
-    let mut events_file = match &outputs.events_file {
+    let events_file = match &outputs.events_file {
         Some(path) => Some(
             File::options()
                 .create(true)
@@ -839,6 +843,16 @@ pub async fn run(
         ),
         None => None,
     };
+    // Every disk write goes through the recorder's thread: the loop below
+    // never waits on the disk (`recorder`, the stall it was built for).
+    let recorder = Recorder::start(
+        Sinks {
+            events: events_file.map(|f| Box::new(f) as Box<dyn Write + Send>),
+            tlog: outputs.tlog.take(),
+            snapshot: outputs.snapshot_file.clone(),
+        },
+        recorder::CAPACITY,
+    );
     let mut heartbeat = tokio::time::interval(Duration::from_secs_f64(
         1.0 / session.params.link.heartbeat_rate_hz,
     ));
@@ -876,7 +890,7 @@ pub async fn run(
             Some(result) = plans_rx.recv() => session.on_plan(result, Instant::now()),
             frame = link.frames.recv() => match frame {
                 Some(f) => {
-                    log_frame(&mut outputs.tlog, &f.raw);
+                    recorder.frame(&f.raw);
                     session.on_frame(f, Instant::now())
                 }
                 None => break,
@@ -894,12 +908,12 @@ pub async fn run(
                 if reports.is_multiple_of(HEALTH_LOG_EVERY_REPORTS) {
                     session.log_health(&stats);
                 }
-                write_snapshot(&outputs, &session, &stats);
-                if let Some(tx) = &outputs.status_tx {
-                    let _ = tx.send(session.snapshot(&stats));
-                }
-                if let Some(t) = outputs.tlog.as_mut() {
-                    let _ = t.flush();
+                if recorder.wants_snapshot() || outputs.status_tx.is_some() {
+                    let body = session.snapshot(&stats);
+                    if let Some(tx) = &outputs.status_tx {
+                        let _ = tx.send(body.clone());
+                    }
+                    recorder.snapshot(body);
                 }
                 Vec::new()
             }
@@ -909,7 +923,7 @@ pub async fn run(
             link.pin_peer(pinned);
         }
         for bytes in out {
-            log_frame(&mut outputs.tlog, &bytes);
+            recorder.frame(&bytes);
             link.send(bytes);
         }
         if let Some(job) = session.take_plan_job() {
@@ -919,70 +933,36 @@ pub async fn run(
                 let _ = tx.send(job.run());
             });
         }
-        write_events(&mut session, &mut events_file, &outputs);
+        write_events(&mut session, &recorder, &outputs);
     }
     // A clean hand-back (the autopilot gets its old mode back) before the
     // link goes; the writer task gets a moment to put it on the wire.
     let last = session.shutdown(Instant::now());
     let handing_back = !last.is_empty();
     for bytes in last {
-        log_frame(&mut outputs.tlog, &bytes);
+        recorder.frame(&bytes);
         link.send(bytes);
     }
-    write_events(&mut session, &mut events_file, &outputs);
+    write_events(&mut session, &recorder, &outputs);
     if handing_back {
         tokio::time::sleep(SHUTDOWN_FLUSH).await;
     }
     let _ = sd_notify::notify(false, &[sd_notify::NotifyState::Stopping]);
-    write_snapshot(&outputs, &session, &link.stats());
-    if let Some(t) = outputs.tlog.as_mut() {
-        if let Err(e) = t.flush() {
-            tracing::error!(error = %e, "cannot flush the flight log");
-        }
+    if recorder.wants_snapshot() {
+        recorder.snapshot(session.snapshot(&link.stats()));
     }
+    // The hand-back is on the wire; what is left is the record of it.
+    let _ = tokio::task::spawn_blocking(move || recorder.finish(SHUTDOWN_DISK_TIMEOUT)).await;
     Ok(session)
 }
 
-/// Appends the session's new events to the events file and the observers.
-fn write_events(session: &mut Session, events_file: &mut Option<File>, outputs: &Outputs) {
+/// Hands the session's new events to the recorder and the observers.
+fn write_events(session: &mut Session, recorder: &Recorder, outputs: &Outputs) {
     for e in session.drain_events() {
-        if let Some(f) = events_file.as_mut() {
-            if let Err(err) = serde_json::to_writer(&mut *f, &e)
-                .map_err(std::io::Error::from)
-                .and_then(|()| f.write_all(b"\n"))
-            {
-                tracing::error!(error = %err, "cannot write the events file");
-            }
-        }
+        recorder.event(&e);
         if let Some(tx) = &outputs.events_tx {
             // A test that stopped listening is not the daemon's problem.
             let _ = tx.send(e);
         }
-    }
-}
-
-/// Appends a frame to the flight log; a failing log is reported once and
-/// then dropped — it must never stop the daemon.
-fn log_frame(tlog: &mut Option<TlogWriter>, bytes: &[u8]) {
-    if let Some(t) = tlog.as_mut() {
-        if let Err(e) = t.write_frame(bytes) {
-            tracing::error!(path = %t.path().display(), error = %e, "flight log failed; logging stops");
-            *tlog = None;
-        }
-    }
-}
-
-/// Writes the snapshot atomically (temp file + rename) so a reader never sees
-/// half of it. Failures are logged, never fatal.
-fn write_snapshot(outputs: &Outputs, session: &Session, stats: &LinkStats) {
-    let Some(path) = &outputs.snapshot_file else {
-        return;
-    };
-    let tmp = path.with_extension("tmp");
-    let body = session.snapshot(stats);
-    let result = std::fs::write(&tmp, serde_json::to_vec_pretty(&body).unwrap_or_default())
-        .and_then(|()| std::fs::rename(&tmp, path));
-    if let Err(e) = result {
-        tracing::warn!(path = %path.display(), error = %e, "cannot write the snapshot");
     }
 }

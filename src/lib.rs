@@ -21,6 +21,7 @@ pub mod params;
 pub mod planner;
 pub mod plot;
 pub mod rally;
+pub mod recorder;
 pub mod replay;
 pub mod report;
 pub mod sim;

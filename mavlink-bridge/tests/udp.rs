@@ -401,9 +401,9 @@ fn intended_site(f: &Flown) -> Option<&str> {
 
 // The paper's eleven scenarios fly in process, in lockstep, in every run
 // (`jsbsim.rs`, the same criteria and prediction goal). Over UDP each
-// flight is paced in real time (8×, about 90 s of wall time), so every run
-// flies three of them, the ones that ask most of the two-process path, and
-// all eleven are a command of their own (the README's "Tests"):
+// flight is paced in real time (90–120 s of wall time), so every run flies
+// three of them, the ones that ask most of the two-process path, and all
+// eleven are a command of their own (the README's "Tests"):
 //
 //     cargo nextest run -p mavlink-bridge --test udp --run-ignored only
 
@@ -412,7 +412,7 @@ fn intended_site(f: &Flown) -> Option<&str> {
 /// Table 3's choice among four sites, made from telemetry off the wire.
 #[test]
 fn jsbsim_over_udp_flies_paper_trial_3_and_the_four_sites_within_the_criteria() {
-    fly_paper_over_udp(&["paper-t1-trial3", "paper-t3-"], 2);
+    fly_paper_over_udp(&["paper-t1-trial3", "paper-t3-"], 2, BESIDE_THE_SUITE);
 }
 
 /// Over UDP in every run: weather 4, the paper's wind with gusts and shear,
@@ -420,14 +420,14 @@ fn jsbsim_over_udp_flies_paper_trial_3_and_the_four_sites_within_the_criteria() 
 /// A test of its own so it flies on the other core.
 #[test]
 fn jsbsim_over_udp_flies_paper_weather_4_within_the_criteria() {
-    fly_paper_over_udp(&["paper-t2-weather4"], 1);
+    fly_paper_over_udp(&["paper-t2-weather4"], 1, BESIDE_THE_SUITE);
 }
 
 /// The paper's Table 1 (and Table 3's start) on JSBSim over UDP.
 #[test]
 #[ignore = "real time, about 9 minutes: run with --run-ignored only"]
 fn jsbsim_over_udp_flies_the_paper_tables_1_and_3_within_the_criteria() {
-    fly_paper_over_udp(&["paper-t1-", "paper-t3-"], 6);
+    fly_paper_over_udp(&["paper-t1-", "paper-t3-"], 6, ON_THEIR_OWN);
 }
 
 /// The paper's Table 2 (wind, turbulence, gusts, shear) on JSBSim over UDP
@@ -435,15 +435,29 @@ fn jsbsim_over_udp_flies_the_paper_tables_1_and_3_within_the_criteria() {
 #[test]
 #[ignore = "real time, about 7 minutes: run with --run-ignored only"]
 fn jsbsim_over_udp_flies_the_paper_table_2_within_the_criteria() {
-    fly_paper_over_udp(&["paper-t2-"], 5);
+    fly_paper_over_udp(&["paper-t2-"], 5, ON_THEIR_OWN);
 }
 
+/// How much faster than real time the paper's flights over UDP go.
+///
+/// The autopilot's 3 s timeout is simulated time: at N× it is 3/N s of wall
+/// time, and the daemon must never pause that long. Beside the rest of the
+/// suite on 2 cores its loop was measured pausing for 0.27 s (the disk
+/// writes already off it, `masc::recorder`): at 8× that is 2.2 s of the 3;
+/// 6× leaves 0.5 s of wall time, and 83 ms for the 0.5 s of vehicle time
+/// after which telemetry is stale. At 12× (42 ms) a full suite tripped it
+/// twice in one flight, and that flight's flare came in hard.
+const BESIDE_THE_SUITE: f64 = 6.0;
+/// The same, when the flights have the machine to themselves
+/// (`--run-ignored only`): all eleven passed at 8× (0.375 s).
+const ON_THEIR_OWN: f64 = 8.0;
+
 /// The paper's scenarios whose file names start with one of `prefixes`
-/// (`count` of them) on JSBSim's c172p, the two programs as a user runs
+/// (`count` of them) on JSBSim's c172p, at `speedup` × real time, the two programs as a user runs
 /// them over loopback UDP (the validation issue's integration test), each
 /// flight against the criteria and its landing time against the planner's
 /// prediction at the failure.
-fn fly_paper_over_udp(prefixes: &[&str], count: usize) {
+fn fly_paper_over_udp(prefixes: &[&str], count: usize, speedup: f64) {
     let profile =
         masc::params::AircraftProfile::load(&root().join("params/aircraft/cessna172.toml"))
             .unwrap();
@@ -464,13 +478,7 @@ fn fly_paper_over_udp(prefixes: &[&str], count: usize) {
             file.to_str().unwrap(),
             "params/masc.toml",
             "ardupilot",
-            // The autopilot's 3 s timeout is simulated time: at N× it is 3/N
-            // s of wall time, and the daemon on a loaded 2-core machine must
-            // never pause that long. 8× keeps it at 0.375 s, and the 0.5 s
-            // of vehicle time after which telemetry is stale at 62 ms of wall
-            // time (at 12× it was 42 ms: a full suite on the 2 cores tripped
-            // it twice in one flight, and that flight's flare came in hard).
-            8.0,
+            speedup,
             "jsbsim",
             None,
             // As the in-process paper test (jsbsim.rs): in JSBSim's own
