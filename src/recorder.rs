@@ -13,14 +13,17 @@
 //! loop now only queues what is to be written.
 //!
 //! The queue is bounded ([`CAPACITY`] records): a disk that never comes
-//! back must not take the memory with it. When it is full a record is
-//! dropped and counted ([`Recorder::dropped`]), never waited for.
+//! back must not take the memory with it. A record that does not fit is
+//! dropped and counted ([`Recorder::dropped`]), never waited for; frames
+//! (the bulk) are dropped first, when the queue is three quarters full, so
+//! that the events and the snapshot (a few a second) keep the last quarter.
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError, SyncSender, TrySendError};
+use std::sync::Arc;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use crate::daemon::Event;
@@ -63,6 +66,10 @@ pub struct Recorder {
     /// Set by the writer when it has written everything it was sent.
     done_rx: Option<Receiver<()>>,
     dropped: AtomicU64,
+    /// Records queued and not yet taken by the writer.
+    queued: Arc<AtomicUsize>,
+    /// Frames are dropped from this many queued records on.
+    frame_limit: usize,
     frames: bool,
     events: bool,
     snapshots: bool,
@@ -81,6 +88,8 @@ impl Recorder {
             tx: None,
             done_rx: None,
             dropped: AtomicU64::new(0),
+            queued: Arc::new(AtomicUsize::new(0)),
+            frame_limit: capacity.max(1) * 3 / 4,
             frames,
             events,
             snapshots,
@@ -90,10 +99,11 @@ impl Recorder {
         }
         let (tx, rx) = mpsc::sync_channel(capacity.max(1));
         let (done_tx, done_rx) = mpsc::channel();
+        let queued = Arc::clone(&recorder.queued);
         let spawned = std::thread::Builder::new()
             .name("masc-recorder".into())
             .spawn(move || {
-                write_all(rx, sinks);
+                write_all(&rx, sinks, &queued);
                 let _ = done_tx.send(());
             });
         match spawned {
@@ -112,6 +122,10 @@ impl Recorder {
     /// Records a frame in or out, stamped now.
     pub fn frame(&self, bytes: &[u8]) {
         if self.frames {
+            if self.queued.load(Ordering::Relaxed) >= self.frame_limit {
+                self.count_drop();
+                return;
+            }
             let wall_us = SystemTime::now()
                 .duration_since(UNIX_EPOCH)
                 .map_or(0, |d| u64::try_from(d.as_micros()).unwrap_or(u64::MAX));
@@ -148,19 +162,27 @@ impl Recorder {
 
     fn queue(&self, record: Record) {
         let Some(tx) = &self.tx else { return };
+        // Counted before the send: the writer may take it at once.
+        self.queued.fetch_add(1, Ordering::Relaxed);
         match tx.try_send(record) {
             Ok(()) => {}
             Err(TrySendError::Full(_)) => {
-                if self.dropped.fetch_add(1, Ordering::Relaxed) == 0 {
-                    tracing::warn!(
-                        "the disk is not keeping up: records are being dropped (counted)"
-                    );
-                }
+                self.queued.fetch_sub(1, Ordering::Relaxed);
+                self.count_drop();
             }
             // The writer is gone (it panicked): nothing more can be written.
             Err(TrySendError::Disconnected(_)) => {
-                self.dropped.fetch_add(1, Ordering::Relaxed);
+                self.queued.fetch_sub(1, Ordering::Relaxed);
+                if self.dropped.fetch_add(1, Ordering::Relaxed) == 0 {
+                    tracing::error!("the disk writer has stopped: nothing more is recorded");
+                }
             }
+        }
+    }
+
+    fn count_drop(&self) {
+        if self.dropped.fetch_add(1, Ordering::Relaxed) == 0 {
+            tracing::warn!("the disk is not keeping up: records are being dropped (counted)");
         }
     }
 
@@ -192,14 +214,23 @@ impl Recorder {
 /// The writer thread: everything from `rx`, in order, until the loop's end
 /// is dropped; the files are flushed after each batch, so what the loop
 /// queued is on its way to the disk within one batch.
-fn write_all(rx: Receiver<Record>, mut sinks: Sinks) {
+fn write_all(rx: &Receiver<Record>, mut sinks: Sinks, queued: &AtomicUsize) {
     let mut events = sinks.events.take().map(BufWriter::new);
     let mut failed_events = false;
+    // The events file's error is said once; the file is kept (the next
+    // write may succeed: a full disk can be cleared).
+    let mut events_failed = |err: &std::io::Error| {
+        if !failed_events {
+            tracing::error!(error = %err, "cannot write the events file");
+        }
+        failed_events = true;
+    };
     while let Ok(first) = rx.recv() {
         let mut snapshot = None;
         // A batch is bounded so that the files are flushed (and the newest
         // snapshot written) even while records keep coming.
         for record in std::iter::once(first).chain(rx.try_iter().take(BATCH)) {
+            queued.fetch_sub(1, Ordering::Relaxed);
             match record {
                 Record::Frame { wall_us, bytes } => {
                     if let Some(t) = sinks.tlog.as_mut() {
@@ -215,30 +246,33 @@ fn write_all(rx: Receiver<Record>, mut sinks: Sinks) {
                             .map_err(std::io::Error::from)
                             .and_then(|()| f.write_all(b"\n"));
                         if let Err(err) = written {
-                            if !failed_events {
-                                tracing::error!(error = %err, "cannot write the events file");
-                            }
-                            failed_events = true;
+                            events_failed(&err);
                         }
                     }
                 }
                 Record::Snapshot(body) => snapshot = Some(body),
             }
         }
-        if let Some(f) = events.as_mut() {
-            let _ = f.flush();
+        // The writes above mostly only filled buffers: the disk's answer
+        // (a full disk, an I/O error) comes here.
+        if let Some(Err(err)) = events.as_mut().map(Write::flush) {
+            events_failed(&err);
         }
-        if let Some(t) = sinks.tlog.as_mut() {
-            let _ = t.flush();
-        }
+        flush_tlog(&mut sinks.tlog);
         if let (Some(path), Some(body)) = (&sinks.snapshot, snapshot) {
             write_snapshot(path, &body);
         }
     }
-    if let Some(t) = sinks.tlog.as_mut() {
-        if let Err(e) = t.flush() {
-            tracing::error!(error = %e, "cannot flush the flight log");
+}
+
+/// Flushes the flight log; one that fails is reported and dropped (as a
+/// failed write is): it must never stop the daemon.
+fn flush_tlog(tlog: &mut Option<TlogWriter>) {
+    if let Some(Err(e)) = tlog.as_mut().map(TlogWriter::flush) {
+        if let Some(t) = tlog.as_ref() {
+            tracing::error!(path = %t.path().display(), error = %e, "flight log failed; logging stops");
         }
+        *tlog = None;
     }
 }
 
@@ -267,14 +301,19 @@ mod tests {
         }
     }
 
-    /// An events file on a disk that does not answer until released.
+    /// An events file on a disk that does not answer until released; it
+    /// says when it is first asked.
     struct StalledDisk {
         released: Arc<(Mutex<bool>, Condvar)>,
         written: Arc<Mutex<Vec<u8>>>,
+        asked: Option<mpsc::Sender<()>>,
     }
 
     impl Write for StalledDisk {
         fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+            if let Some(tx) = self.asked.take() {
+                let _ = tx.send(());
+            }
             let (lock, cv) = &*self.released;
             let mut released = lock.lock().unwrap();
             while !*released {
@@ -296,6 +335,7 @@ mod tests {
         let disk = StalledDisk {
             released: Arc::clone(&released),
             written: Arc::clone(&written),
+            asked: None,
         };
         let r = Recorder::start(
             Sinks {
@@ -331,6 +371,57 @@ mod tests {
         assert_eq!(ts.len() as u64, 1000 - dropped);
         assert!(ts.windows(2).all(|w| w[0] < w[1]));
         assert_eq!(ts[0], 0.0);
+    }
+
+    #[test]
+    fn frames_are_dropped_first_so_that_the_events_keep_the_last_quarter() {
+        // Given a flight log and an events file whose disk has stopped
+        // answering with the writer stuck in it,
+        let dir = std::env::temp_dir().join(format!("masc-recorder-q-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let released = Arc::new((Mutex::new(false), Condvar::new()));
+        let written = Arc::new(Mutex::new(Vec::new()));
+        let (asked_tx, asked_rx) = mpsc::channel();
+        let disk = StalledDisk {
+            released: Arc::clone(&released),
+            written: Arc::clone(&written),
+            asked: Some(asked_tx),
+        };
+        let r = Recorder::start(
+            Sinks {
+                events: Some(Box::new(disk)),
+                tlog: Some(TlogWriter::create(&dir, 1 << 20).unwrap()),
+                snapshot: None,
+            },
+            100,
+        );
+        r.event(&event(0));
+        asked_rx.recv().unwrap();
+        // when a flood of frames comes, and then events,
+        for n in 0..1000u32 {
+            r.frame(&n.to_be_bytes());
+        }
+        let frames_dropped = r.dropped();
+        for n in 1..=30 {
+            r.event(&event(n));
+        }
+        // then the frames stopped at three quarters of the queue, the events
+        // took the rest, and only what did not fit at all was dropped;
+        assert_eq!(frames_dropped, 1000 - 75);
+        assert_eq!(r.dropped(), frames_dropped + 5);
+        *released.0.lock().unwrap() = true;
+        released.1.notify_all();
+        assert!(r.finish(Duration::from_secs(30)));
+        // and what was kept is on the disk: the first event and 25 more,
+        // 75 frames of an 8-byte timestamp and 4 bytes.
+        let text = String::from_utf8(written.lock().unwrap().clone()).unwrap();
+        assert_eq!(text.lines().count(), 26);
+        let tlog: usize = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| std::fs::read(e.unwrap().path()).unwrap().len())
+            .sum();
+        assert_eq!(tlog, 75 * 12);
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

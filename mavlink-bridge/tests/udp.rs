@@ -65,8 +65,10 @@ fn fly_sim_with(
     // One directory per flight: `cargo test` runs the tests as threads of
     // one process, so the process id alone is shared.
     let stem = Path::new(scenario).file_stem().unwrap().to_string_lossy();
+    // The speedup too: the every-run and the ignored paper tests fly the
+    // same scenarios, at once under `cargo test -- --include-ignored`.
     let dir = std::env::temp_dir().join(format!(
-        "masc-udp-{sim}-{face}-{stem}-{}",
+        "masc-udp-{sim}-{face}-{stem}-{speedup}x-{}",
         std::process::id()
     ));
     let _ = std::fs::remove_dir_all(&dir);
@@ -401,9 +403,10 @@ fn intended_site(f: &Flown) -> Option<&str> {
 
 // The paper's eleven scenarios fly in process, in lockstep, in every run
 // (`jsbsim.rs`, the same criteria and prediction goal). Over UDP each
-// flight is paced in real time (90–120 s of wall time), so every run flies
-// three of them, the ones that ask most of the two-process path, and all
-// eleven are a command of their own (the README's "Tests"):
+// flight is paced by the wall clock (90–120 s at 8×, 120–160 s at 6×), so
+// every run flies three of them, the ones that ask most of the two-process
+// path, and all eleven are a command of their own (the README's quick
+// start):
 //
 //     cargo nextest run -p mavlink-bridge --test udp --run-ignored only
 
