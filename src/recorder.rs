@@ -24,10 +24,10 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError, SyncSender, TrySendError};
 use std::sync::Arc;
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::Duration;
 
 use crate::daemon::Event;
-use crate::link::tlog::TlogWriter;
+use crate::link::tlog::{self, TlogWriter};
 
 /// Records the queue holds before it drops: at the ~700 frames a second
 /// in and out of a flight over UDP at 8× (about 90 a second in real
@@ -126,11 +126,8 @@ impl Recorder {
                 self.count_drop();
                 return;
             }
-            let wall_us = SystemTime::now()
-                .duration_since(UNIX_EPOCH)
-                .map_or(0, |d| u64::try_from(d.as_micros()).unwrap_or(u64::MAX));
             self.queue(Record::Frame {
-                wall_us,
+                wall_us: tlog::wall_us_now(),
                 bytes: bytes.to_vec(),
             });
         }
@@ -216,14 +213,13 @@ impl Recorder {
 /// queued is on its way to the disk within one batch.
 fn write_all(rx: &Receiver<Record>, mut sinks: Sinks, queued: &AtomicUsize) {
     let mut events = sinks.events.take().map(BufWriter::new);
-    let mut failed_events = false;
     // The events file's error is said once; the file is kept (the next
     // write may succeed: a full disk can be cleared).
+    let mut events_error_said = false;
     let mut events_failed = |err: &std::io::Error| {
-        if !failed_events {
+        if !std::mem::replace(&mut events_error_said, true) {
             tracing::error!(error = %err, "cannot write the events file");
         }
-        failed_events = true;
     };
     while let Ok(first) = rx.recv() {
         let mut snapshot = None;
@@ -233,12 +229,7 @@ fn write_all(rx: &Receiver<Record>, mut sinks: Sinks, queued: &AtomicUsize) {
             queued.fetch_sub(1, Ordering::Relaxed);
             match record {
                 Record::Frame { wall_us, bytes } => {
-                    if let Some(t) = sinks.tlog.as_mut() {
-                        if let Err(e) = t.write_at(wall_us, &bytes) {
-                            tracing::error!(path = %t.path().display(), error = %e, "flight log failed; logging stops");
-                            sinks.tlog = None;
-                        }
-                    }
+                    on_tlog(&mut sinks.tlog, |t| t.write_at(wall_us, &bytes));
                 }
                 Record::Event(e) => {
                     if let Some(f) = events.as_mut() {
@@ -258,20 +249,19 @@ fn write_all(rx: &Receiver<Record>, mut sinks: Sinks, queued: &AtomicUsize) {
         if let Some(Err(err)) = events.as_mut().map(Write::flush) {
             events_failed(&err);
         }
-        flush_tlog(&mut sinks.tlog);
+        on_tlog(&mut sinks.tlog, TlogWriter::flush);
         if let (Some(path), Some(body)) = (&sinks.snapshot, snapshot) {
             write_snapshot(path, &body);
         }
     }
 }
 
-/// Flushes the flight log; one that fails is reported and dropped (as a
-/// failed write is): it must never stop the daemon.
-fn flush_tlog(tlog: &mut Option<TlogWriter>) {
-    if let Some(Err(e)) = tlog.as_mut().map(TlogWriter::flush) {
-        if let Some(t) = tlog.as_ref() {
-            tracing::error!(path = %t.path().display(), error = %e, "flight log failed; logging stops");
-        }
+/// `op` on the flight log, if it is still kept; one that fails is
+/// reported and dropped: it must never stop the daemon.
+fn on_tlog(tlog: &mut Option<TlogWriter>, op: impl FnOnce(&mut TlogWriter) -> std::io::Result<()>) {
+    let Some(t) = tlog.as_mut() else { return };
+    if let Err(e) = op(t) {
+        tracing::error!(path = %t.path().display(), error = %e, "flight log failed; logging stops");
         *tlog = None;
     }
 }

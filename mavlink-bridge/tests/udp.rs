@@ -456,8 +456,9 @@ const BESIDE_THE_SUITE: f64 = 6.0;
 const ON_THEIR_OWN: f64 = 8.0;
 
 /// The paper's scenarios whose file names start with one of `prefixes`
-/// (`count` of them) on JSBSim's c172p, at `speedup` × real time, the two programs as a user runs
-/// them over loopback UDP (the validation issue's integration test), each
+/// (`count` of them) on JSBSim's c172p at `speedup` × real time, the two
+/// programs as a user runs them over loopback UDP (the validation issue's
+/// integration test), each
 /// flight against the criteria and its landing time against the planner's
 /// prediction at the failure.
 fn fly_paper_over_udp(prefixes: &[&str], count: usize, speedup: f64) {

@@ -85,6 +85,13 @@ impl Iterator for TlogReader<'_> {
     }
 }
 
+/// The wall clock now as a `.tlog` record's timestamp, µs since the epoch.
+pub fn wall_us_now() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_micros() as u64)
+}
+
 /// Writes every frame in and out as a `.tlog`, starting a new file when the
 /// current one passes `max_bytes`. Files are `masc-<unix seconds>-<n>.tlog`
 /// in the directory; nothing is ever overwritten.
@@ -131,17 +138,6 @@ impl TlogWriter {
     /// The file being written now.
     pub fn path(&self) -> &Path {
         &self.path
-    }
-
-    /// Appends one frame stamped with the wall clock now.
-    ///
-    /// # Errors
-    /// Writing or rotating failed.
-    pub fn write_frame(&mut self, frame_bytes: &[u8]) -> std::io::Result<()> {
-        let wall_us = SystemTime::now()
-            .duration_since(UNIX_EPOCH)
-            .map_or(0, |d| d.as_micros() as u64);
-        self.write_at(wall_us, frame_bytes)
     }
 
     /// Appends one frame with an explicit timestamp (µs since the epoch).
