@@ -220,8 +220,8 @@ impl Loop {
 
 /// From the daemon's tlog (pymavlink's reader): who it heard, when the
 /// autopilot's HEARTBEAT first showed FBWA after GUIDED, when the daemon's
-/// last attitude target left, ATTITUDE's arrival times, and how many
-/// STATUSTEXT the daemon sent.
+/// last attitude target left, ATTITUDE's vehicle times (its `time_boot_ms`,
+/// s), and how many STATUSTEXT the daemon sent.
 fn read_tlog(dir: &Path) -> Value {
     let script = r#"
 import glob, json, sys
@@ -249,7 +249,7 @@ for f in sorted(glob.glob(sys.argv[1] + '/*.tlog')):
             if guided and x.custom_mode == 5 and fbwa is None:
                 fbwa = t
         if x.get_type() == 'ATTITUDE':
-            attitude.append(t)
+            attitude.append(x.time_boot_ms / 1000.0)
 print(json.dumps({'heard': heard, 'fbwa': fbwa, 'last_target': last_target, 'attitude': attitude, 'sent_text': sent_text}))
 "#;
     let out = Command::new(python())
@@ -341,10 +341,15 @@ fn behind_mavproxy_the_engine_out_glide_lands_and_only_the_autopilot_is_followed
         kinds.contains(&"stream_rerequested"),
         "MAVProxy's 4 Hz reset went unnoticed: {kinds:?}"
     );
-    // ATTITUDE came faster than 10 Hz vehicle time (gaps ≤ 50 ms of wall
-    // time at 2×) for all but a second or two after each of MAVProxy's
-    // resets, every 15 s; with one 5 s rate window for every stream (this
-    // daemon before) it was slow for 17.6 of 49 s.
+    // ATTITUDE came faster than 10 Hz (gaps ≤ 100 ms of vehicle time) for
+    // all but a second or two after each of MAVProxy's resets, every 15 s;
+    // with one 5 s rate window for every stream (this daemon before) it was
+    // slow for 36 % of the flight. Vehicle time, from the frames' own
+    // `time_boot_ms`, measures the rate the autopilot was asked for: arrival
+    // times on the daemon's wall clock also carried how late a loaded
+    // machine scheduled MAVProxy and the daemon (16 % on CI, beside the
+    // in-process JSBSim tests; by vehicle time 9 % here, idle or beside
+    // three busy loops).
     let t: Vec<f64> = tlog["attitude"]
         .as_array()
         .unwrap()
@@ -354,7 +359,7 @@ fn behind_mavproxy_the_engine_out_glide_lands_and_only_the_autopilot_is_followed
     let slow_s: f64 = t
         .windows(2)
         .map(|w| w[1] - w[0])
-        .filter(|dt| *dt > 0.05)
+        .filter(|dt| *dt > 0.1 + 1e-6)
         .sum();
     let span_s = t.last().unwrap() - t.first().unwrap();
     eprintln!("ATTITUDE slower than 10 Hz (vehicle) for {slow_s:.1} of {span_s:.1} s");
