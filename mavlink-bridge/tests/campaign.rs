@@ -223,3 +223,43 @@ fn the_calibration_fitted_to_flights_is_their_safe_rate_made_monotone() {
     .unwrap();
     assert_eq!(read, vec![(0.5, true), (0.25, false)]);
 }
+
+#[test]
+fn a_balloon_after_a_slow_touchdown_call_is_flown_out_and_lands_safely() {
+    // Given built-in campaign seed 141's case 92 (turbulence 21 %), whose
+    // flare was called down with the wheels 0.23 m up at 33 m/s: when the
+    // daemon stopped there, a gust lifted the wheels to 2.1 m and
+    // ArduPlane's 3 s attitude lapse pitched it 20° down into a 15 m/s
+    // crash,
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let out = std::env::temp_dir().join(format!("masc-balloon-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let args = CampaignArgs {
+        n: 200,
+        seed: 141,
+        backend: Backend::Builtin,
+        face: mavlink_bridge::FaceKind::ArduPlane,
+        detection_only: false,
+        params: root.join("params/masc.toml"),
+        out_dir: out.clone(),
+        only: vec![92],
+        flight_logs: false,
+    };
+    let r = campaign::run(&args).expect("campaign");
+    let c = &r[0];
+    assert!(
+        (c.turbulence_pct - 21.0).abs() < 0.5,
+        "{}",
+        c.turbulence_pct
+    );
+    // when the flare's targets go on after the call (the rollout hold),
+    // then it lands safely, and the touchdown is said once.
+    assert!(c.safe, "{:?} {:?}", c.why_not_safe, c.sink_mps);
+    let events = std::fs::read_to_string(out.join("events/campaign-092.jsonl")).unwrap();
+    let landed: Vec<&str> = events
+        .lines()
+        .filter(|l| l.contains(r#""event":"landed""#))
+        .collect();
+    assert_eq!(landed.len(), 1, "{landed:?}");
+    let _ = std::fs::remove_dir_all(&out);
+}

@@ -26,6 +26,8 @@ pub struct LiveGlide {
     low_since_t_s: Option<f64>,
     /// The final's `ApproachMark::ShortFinal` has been given.
     short_final_marked: bool,
+    /// When the touchdown was called, s (vehicle time).
+    touchdown_t_s: Option<f64>,
 }
 
 /// Below the landed height this long, without a break, is a touchdown, s,
@@ -38,6 +40,30 @@ pub const LANDED_CONFIRM_S: f64 = 1.0;
 /// At or below this multiple of the touchdown airspeed, the landed height
 /// is a touchdown at once: the flare has bled the speed a float needs.
 pub const LANDED_AT_ONCE_SPEED_FRAC: f64 = 1.15;
+/// After the touchdown is called, the flare's targets are streamed until
+/// the aircraft has stayed at the landed height this long without a break,
+/// s, or the autopilot says it is on the ground. The call is made from the
+/// height of the wheels, and a gust can lift them again: on the built-in
+/// model (campaign seed 141, case 92) wheels 0.23 m up at 33 m/s were
+/// called a touchdown, the daemon stopped, the wheels rose to 2.1 m, and
+/// ArduPlane's 3 s attitude lapse then pitched it 20° down into a 15 m/s
+/// crash. ArduPlane's own ON_GROUND comes 8.2 s after contact
+/// (`../shared/autopilots/arduplane-sitl.md`), too late to end the hold;
+/// 5 s on the ground is a rollout well under way (from 30 m/s, not
+/// flying again), and holding the flare's wings-level, nose-up attitude is
+/// what a pilot does on the rollout.
+pub const ROLLOUT_HOLD_S: f64 = 5.0;
+
+/// The touchdown as far as the daemon can tell (`LiveGlide::touchdown`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Touchdown {
+    /// The touchdown was called at this step: say so, once.
+    pub called_now: bool,
+    /// The landing is over: stop commanding. The autopilot says it is on
+    /// the ground, or the aircraft has stayed at the landed height for
+    /// [`ROLLOUT_HOLD_S`] since the call.
+    pub rolled_out: bool,
+}
 
 /// One step's result.
 #[derive(Debug, Clone, Copy)]
@@ -85,7 +111,57 @@ impl LiveGlide {
             last: None,
             low_since_t_s: None,
             short_final_marked: false,
+            touchdown_t_s: None,
         }
+    }
+
+    /// The touchdown, once called (`touched_down`), and whether its rollout
+    /// is over; `None` while flying.
+    pub fn touchdown(
+        &mut self,
+        t_s: f64,
+        agl_m: f64,
+        landed_height_m: f64,
+        autopilot_on_ground: bool,
+        airspeed_mps: f64,
+        touchdown_airspeed_mps: f64,
+    ) -> Option<Touchdown> {
+        if self.touchdown_t_s.is_none() {
+            if !self.touched_down(
+                t_s,
+                agl_m,
+                landed_height_m,
+                autopilot_on_ground,
+                airspeed_mps,
+                touchdown_airspeed_mps,
+            ) {
+                return None;
+            }
+            self.touchdown_t_s = Some(t_s);
+            // The hold counts from the call.
+            self.low_since_t_s = Some(t_s);
+            return Some(Touchdown {
+                called_now: true,
+                rolled_out: autopilot_on_ground,
+            });
+        }
+        // NaN (no height) counts as not low, as before the call.
+        let low = !agl_m.is_nan() && agl_m <= landed_height_m;
+        let low_for_s = if low {
+            t_s - *self.low_since_t_s.get_or_insert(t_s)
+        } else {
+            self.low_since_t_s = None;
+            0.0
+        };
+        Some(Touchdown {
+            called_now: false,
+            rolled_out: autopilot_on_ground || (low && low_for_s >= ROLLOUT_HOLD_S),
+        })
+    }
+
+    /// When the touchdown was called, s; `None` while flying.
+    pub fn touchdown_t_s(&self) -> Option<f64> {
+        self.touchdown_t_s
     }
 
     /// Whether the aircraft is on the ground at `t_s`: the autopilot says
@@ -93,7 +169,7 @@ impl LiveGlide {
     /// at no more than [`LANDED_AT_ONCE_SPEED_FRAC`] × `touchdown_airspeed_mps`,
     /// or has stayed there for [`LANDED_CONFIRM_S`] at any speed. Never
     /// before the flare.
-    pub fn touched_down(
+    fn touched_down(
         &mut self,
         t_s: f64,
         agl_m: f64,
@@ -293,6 +369,76 @@ mod tests {
         g3.step(&setup, &on_final(3.0, 0.1), [0.0, 0.0]).unwrap();
         assert!(!g3.touched_down(1.0, 0.2, low, false, 37.0, 28.0));
         assert!(g3.touched_down(1.1, 0.2, low, false, 30.0, 28.0));
+    }
+
+    #[test]
+    fn wheels_called_down_and_lifted_again_are_flown_until_they_stay_down() {
+        // Given a live glide in its flare, called down at the touchdown
+        // airspeed with the wheels 0.2 m up,
+        let setup = planner::setup::shipped();
+        let site = northbound(1000.0);
+        let start = on_final(3.0, 0.0);
+        let judged = planner::evaluate(&setup, &start, [0.0, 0.0], &site);
+        let mut g = LiveGlide::new(&setup, 0, &judged, &start);
+        g.step(&setup, &on_final(3.0, 0.1), [0.0, 0.0]).unwrap();
+        let low = 0.3;
+        let down = |called_now, rolled_out| {
+            Some(Touchdown {
+                called_now,
+                rolled_out,
+            })
+        };
+        assert_eq!(g.touchdown(0.9, 0.8, low, false, 30.0, 28.0), None);
+        assert_eq!(
+            g.touchdown(1.0, 0.2, low, false, 30.0, 28.0),
+            down(true, false)
+        );
+        assert_eq!(g.touchdown_t_s(), Some(1.0));
+        // when a gust lifts them to 2.1 m within the hold and they come
+        // down again,
+        assert_eq!(
+            g.touchdown(4.0, 0.2, low, false, 30.0, 28.0),
+            down(false, false)
+        );
+        assert_eq!(
+            g.touchdown(5.0, 2.1, low, false, 31.0, 28.0),
+            down(false, false)
+        );
+        assert_eq!(
+            g.touchdown(6.0, f64::NAN, low, false, 29.0, 28.0),
+            down(false, false)
+        );
+        assert_eq!(
+            g.touchdown(7.0, 0.1, low, false, 25.0, 28.0),
+            down(false, false)
+        );
+        // then the rollout is over only after the hold on the ground without
+        // a break (the call is said once),
+        assert_eq!(
+            g.touchdown(7.0 + ROLLOUT_HOLD_S - 0.1, 0.1, low, false, 15.0, 28.0),
+            down(false, false)
+        );
+        assert_eq!(
+            g.touchdown(7.0 + ROLLOUT_HOLD_S, 0.1, low, false, 15.0, 28.0),
+            down(false, true)
+        );
+        // or at once on the autopilot's word.
+        let mut g2 = LiveGlide::new(&setup, 0, &judged, &start);
+        g2.step(&setup, &on_final(3.0, 0.1), [0.0, 0.0]).unwrap();
+        assert_eq!(
+            g2.touchdown(1.0, 0.2, low, false, 30.0, 28.0),
+            down(true, false)
+        );
+        assert_eq!(
+            g2.touchdown(1.5, 1.0, low, true, 30.0, 28.0),
+            down(false, true)
+        );
+        let mut g3 = LiveGlide::new(&setup, 0, &judged, &start);
+        g3.step(&setup, &on_final(3.0, 0.1), [0.0, 0.0]).unwrap();
+        assert_eq!(
+            g3.touchdown(1.0, 0.8, low, true, 37.0, 28.0),
+            down(true, true)
+        );
     }
 
     #[test]

@@ -1075,8 +1075,8 @@ impl Executive {
         let on_ground = state
             .fresh(&state.landed_state, 2.0)
             .is_some_and(|l| *l == LandedState::OnGround);
-        let touched_down = self.glide.as_mut().is_some_and(|g| {
-            g.touched_down(
+        let touchdown = self.glide.as_mut().and_then(|g| {
+            g.touchdown(
                 t_s,
                 step.guidance.height_agl_m,
                 self.cfg.landed_height_m,
@@ -1085,9 +1085,16 @@ impl Executive {
                 ctx.setup.glider.touchdown_airspeed_mps,
             )
         });
-        if touched_down {
-            self.landed(&s, step.guidance.height_agl_m);
-            return;
+        if let Some(td) = touchdown {
+            if td.called_now {
+                self.note_landed(&s, step.guidance.height_agl_m);
+            }
+            if td.rolled_out {
+                self.stop_landed();
+                return;
+            }
+            // Until then the flare's targets go on (`glide::ROLLOUT_HOLD_S`):
+            // wheels called down can be lifted again.
         }
         if self.authority.streams() {
             self.send_target(step.target, s.heading_rad, t_s, now);
@@ -1175,7 +1182,8 @@ impl Executive {
         )
     }
 
-    fn landed(&mut self, s: &crate::model::GliderState, agl_m: f64) {
+    /// The touchdown called: said once, in the events and to the ground.
+    fn note_landed(&mut self, s: &crate::model::GliderState, agl_m: f64) {
         let site = self.glide.as_ref().map(|g| g.site_name.clone());
         tracing::warn!(site = ?site, "landed");
         self.note(
@@ -1183,6 +1191,10 @@ impl Executive {
             json!({ "site": site, "height_agl_m": agl_m, "airspeed_mps": s.airspeed_mps, "sink_mps": -s.climb_mps, "max_target_gap_s": self.stats.max_target_gap_s }),
         );
         self.say(MavSeverity::MAV_SEVERITY_NOTICE, "landed");
+    }
+
+    /// The landing is over: stop commanding for good.
+    fn stop_landed(&mut self) {
         self.stage = Stage::Landed;
         self.authority = Authority::Idle;
         self.awaited_job = None;
@@ -1241,6 +1253,20 @@ impl Executive {
     /// Stop commanding for good. `clean`: ask for the mode flown before
     /// the takeover (shutdown, engine back), when configured.
     pub fn hand_back(&mut self, why: HandBack, clean: bool) {
+        if self
+            .glide
+            .as_ref()
+            .is_some_and(|g| g.touchdown_t_s().is_some())
+        {
+            // On the ground and said so, holding the flare through the
+            // rollout: whatever ends the hold (the daemon stopping, a
+            // reboot, a pilot) ends a landed flight. No mode is restored on
+            // the runway.
+            tracing::info!(why = ?why, "rollout hold ended");
+            self.note("rollout_ended", json!({ "reason": why }));
+            self.stop_landed();
+            return;
+        }
         let was = self.authority;
         self.authority = Authority::Idle;
         let mut restored = None;

@@ -231,7 +231,7 @@ pub struct ExecutiveParams {
     /// ArduPlane: MAV_CMD_GUIDED_CHANGE_HEADING toward the carrot this often, s.
     pub heading_command_period_s: f64,
     /// Landed at or below this height above the runway at about the touchdown
-    /// airspeed, or held there 1 s at any speed (`LiveGlide::touched_down`), m.
+    /// airspeed, or held there 1 s at any speed (`LiveGlide::touchdown`), m.
     pub landed_height_m: f64,
     /// The site flown is left only when infeasible in this many re-plans
     /// running (`executive::decision`).
