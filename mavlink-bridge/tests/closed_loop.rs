@@ -646,6 +646,90 @@ fn after_a_landing_an_autopilot_reboot_starts_a_new_flight_that_is_flown_too() {
     assert!(!kinds.contains(&"handed_back"), "{kinds:?}");
 }
 
+/// Shows the daemon its wheels on the runway for a while in the flare,
+/// then the truth again: wheels called down that are lifted again.
+struct FalseTouchdown {
+    /// Bridge time, s.
+    from_s: f64,
+    to_s: f64,
+}
+impl LinkFault for FalseTouchdown {
+    fn tamper(&mut self, t_s: f64, msgs: &mut Vec<MavMessage>) {
+        if !(self.from_s..self.to_s).contains(&t_s) {
+            return;
+        }
+        for msg in msgs.iter_mut() {
+            if let MavMessage::GLOBAL_POSITION_INT(p) = msg {
+                // 20 m lower: below the runway from anywhere in the flare,
+                // within the daemon's 30 m position-jump gate.
+                p.alt -= 20_000;
+                p.relative_alt -= 20_000;
+            }
+        }
+    }
+}
+
+#[test]
+fn wheels_called_down_and_lifted_again_are_flown_on_to_a_safe_landing() {
+    // Given paper trial 1 flown through the ArduPlane face, and the moment
+    // its flare begins,
+    let scenario = "params/scenarios/paper-t1-trial1.toml";
+    let plain = run(scenario, "params/masc.toml", FaceKind::ArduPlane, &[]);
+    let flare_t_s = plain
+        .events
+        .iter()
+        .find(|e| e.event == "phase" && e.detail["phase"] == "flare")
+        .and_then(|e| e.t_s)
+        .expect("a flare")
+        - mavlink_bridge::BOOT_OFFSET_S;
+    // when for 1.5 s of the flare its telemetry puts the wheels on the
+    // runway (the touchdown is called after a second there) and then shows
+    // them a few metres up again,
+    let mut fault = FalseTouchdown {
+        from_s: flare_t_s + 0.3,
+        to_s: flare_t_s + 1.8,
+    };
+    let r = run_with(
+        scenario,
+        "params/masc.toml",
+        BridgeOptions::default(),
+        &[],
+        Some(&mut fault),
+    );
+    let kinds: Vec<&str> = r.events.iter().map(|e| e.event).collect();
+    let called_t_s = event(&r, "landed")
+        .and_then(|e| e.t_s)
+        .expect("the touchdown called")
+        - mavlink_bridge::BOOT_OFFSET_S;
+    assert!(
+        (fault.from_s..fault.to_s + 0.2).contains(&called_t_s),
+        "called at {called_t_s:.2} s, the fault {:.2}–{:.2} s",
+        fault.from_s,
+        fault.to_s
+    );
+    // then the flare's targets go on after the call until the wheels
+    // really meet the runway (none did before: the autopilot's 3 s lapse
+    // took the flare over),
+    let contact_t_s = r.report.touchdown.as_ref().expect("touched down").t_s;
+    let after: Vec<f64> = targets(&r)
+        .iter()
+        .map(|t| t.0)
+        .filter(|t| *t > called_t_s)
+        .collect();
+    assert!(
+        after.last().is_some_and(|t| *t > contact_t_s - 0.5),
+        "targets after the call: {} (last {:?}), contact at {contact_t_s:.2} s",
+        after.len(),
+        after.last()
+    );
+    // the landing is safe, said once, and is no hand-back.
+    assert_eq!(r.report.outcome, masc::report::Outcome::Landed, "{kinds:?}");
+    let td = r.report.touchdown.as_ref().unwrap();
+    assert!(td.sink_mps <= 2.5, "{td:?}");
+    assert_eq!(count(&r, "landed"), 1, "{kinds:?}");
+    assert!(!kinds.contains(&"handed_back"), "{kinds:?}");
+}
+
 /// The landing direction a rally field was judged in ("rally 2 @ 200°").
 fn judged_heading_deg(site: &str) -> Option<f64> {
     site.split(" @ ").nth(1)?.trim_end_matches('°').parse().ok()

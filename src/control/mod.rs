@@ -11,13 +11,39 @@ use serde::Serialize;
 use crate::guidance::{GuidanceOutput, Phase};
 use crate::units::wrap_pi;
 
-/// Largest bank in the flare, rad: enough to hold the centreline, small
-/// enough that a wing tip stays clear and the touchdown limit is met (the
-/// c172p's 10°, with room for the roll response). At 5°, 0.9 m/s² of side
+/// Largest bank in the flare as the wheels meet the runway, rad: enough to
+/// hold the centreline, small enough that a wing tip stays clear and the
+/// touchdown limit is met (the c172p's 10°, with room for the roll
+/// response). At 5°, 0.9 m/s² of side
 /// force, a gust in the paper's weather 4 (12 % turbulence, built-in
 /// model) drifted the flare 2.9 m/s across and it touched down 7.6 m off
 /// the centreline, beyond a quarter of the runway's width.
 pub const FLARE_BANK_MAX_RAD: f64 = 7.0 * std::f64::consts::PI / 180.0;
+/// ... at contact; higher in the flare, this much more per metre of the
+/// wheels' height, rad/m, up to the profile's bank limit. The height is the
+/// one the wheels will have when the bank is flown, a roll time constant
+/// on at the present sink: where the c172p's flare begins (8 m, sinking
+/// about 3 m/s, 1 s of roll lag) that is 5 m, and 2.5°/m gives 19.5°. A
+/// wing tip 5.5 m out drops 1.8 m at 19°. Why: held to 7° all through the
+/// flare, a 7 m/s crosswind gust at 8 m (built-in campaign seed 143,
+/// case 16, turbulence 22 %) drifted it from 6 to 26 m beside the
+/// centreline, off a 30 m runway (7° turns the track 2°/s); narrowed on the
+/// present height instead of the one it is flown at, 1.5°/m touched down
+/// at 10° (followed with the 1 s lag at 2.5 m/s) with the limit at 7°.
+pub const FLARE_BANK_PER_M_RAD: f64 = 2.5 * std::f64::consts::PI / 180.0;
+
+/// The largest bank in the flare with the wheels `height_m` above the
+/// runway when it is flown, rad ([`FLARE_BANK_MAX_RAD`],
+/// [`FLARE_BANK_PER_M_RAD`]).
+pub fn flare_bank_limit_rad(height_m: f64, bank_max_rad: f64) -> f64 {
+    let h = if height_m.is_finite() {
+        height_m.max(0.0)
+    } else {
+        0.0
+    };
+    (FLARE_BANK_MAX_RAD + FLARE_BANK_PER_M_RAD * h).min(bank_max_rad.max(FLARE_BANK_MAX_RAD))
+}
+
 /// Flare: pitch per vertical-speed error (climb target − climb), rad/(m/s).
 /// About 3° for each m/s the sink exceeds the flare law's.
 const FLARE_KP_RAD_PER_MPS: f64 = 0.05;
@@ -145,6 +171,9 @@ pub struct ControlConfig {
     pub holdoff_pitch_rad: f64,
     pub holdoff_airspeed_mps: f64,
     pub stall_speed_mps: f64,
+    /// The autopilot's roll response (the profile's), s: a bank target is
+    /// flown about this much later.
+    pub roll_time_constant_s: f64,
 }
 
 /// Roll and pitch targets for the autopilot, and the airspeed the pitch loop
@@ -282,12 +311,19 @@ impl PathFollower {
         let held_airspeed_mps = self.held_airspeed_mps(airspeed_mps, dt_s);
         let c = &self.cfg;
         if g.phase == Phase::Flare {
-            // Nearly wings level: a few degrees of bank still hold the
-            // centreline against gusts. Pitch follows the flare law's vertical
-            // speed (the sink shrinks as the height does), from the glide
-            // pitch up to the profile's flare pitch at most.
-            let bank = (self.course.update(course_err, dt_s))
-                .clamp(-FLARE_BANK_MAX_RAD, FLARE_BANK_MAX_RAD);
+            // Wings level by contact: the bank that holds the centreline
+            // against gusts narrows as the wheels come down. Pitch follows
+            // the flare law's vertical speed (the sink shrinks as the height
+            // does), from the glide pitch up to the profile's flare pitch
+            // at most.
+            let sink_mps = if climb_mps.is_finite() {
+                (-climb_mps).max(0.0)
+            } else {
+                0.0
+            };
+            let flown_at_m = g.height_agl_m - sink_mps * c.roll_time_constant_s.max(0.0);
+            let limit = flare_bank_limit_rad(flown_at_m, c.bank_max_rad);
+            let bank = (self.course.update(course_err, dt_s)).clamp(-limit, limit);
             self.speed.reset();
             let climb_err = g.climb_sp_mps.unwrap_or(climb_mps) - climb_mps;
             // From the attitude the approach ended with, not the glide's:
@@ -425,6 +461,7 @@ mod tests {
             holdoff_pitch_rad: 0.1,
             holdoff_airspeed_mps: 0.0,
             stall_speed_mps: 25.0,
+            roll_time_constant_s: 1.0,
         })
     }
 
@@ -503,6 +540,40 @@ mod tests {
         assert!(after(&weave).abs() < 1e-9, "{}", after(&weave));
         // and a steady offset on a straight leg is still trimmed out.
         assert!(after(&straight) > 0.05, "{}", after(&straight));
+    }
+
+    #[test]
+    fn the_flare_banks_against_a_drift_up_high_and_is_wings_level_by_contact() {
+        // Given a follower in the flare whose course is 60° off its target
+        // (a crosswind gust has it drifting off the centreline), the
+        // profile's bank limit 0.5 rad (28.6°),
+        let bank_at = |height_m: f64| {
+            let mut f = follower();
+            let flare = GuidanceOutput {
+                phase: Phase::Flare,
+                climb_sp_mps: Some(-1.0),
+                height_agl_m: height_m,
+                ..cruise(0.0)
+            };
+            f.update(&flare, 60f64.to_radians(), 30.0, -1.0, 0.05)
+                .roll_sp_rad
+                .abs()
+                .to_degrees()
+        };
+        // when the wheels are 6 m up, sinking 1 m/s (5 m up a roll time
+        // constant on), it banks 19.5° against it; 3 m up, 12°; 1 m up and
+        // on the runway (or with no height) 7°,
+        for (h, deg) in [
+            (6.0, 19.5),
+            (3.0, 12.0),
+            (1.0, 7.0),
+            (0.0, 7.0),
+            (f64::NAN, 7.0),
+        ] {
+            assert!((bank_at(h) - deg).abs() < 1e-3, "{h} m: {:.2}°", bank_at(h));
+        }
+        // and the limit is never beyond the profile's.
+        assert_eq!(flare_bank_limit_rad(30.0, 0.3), 0.3);
     }
 
     #[test]

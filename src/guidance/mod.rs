@@ -491,6 +491,9 @@ pub struct Guidance {
     downwind_entry: Option<(f64, f64)>,
     /// The side the S-turns on the final are heading to: +1 right, −1 left.
     weave_sign: f64,
+    /// The S-turns are over for this final: there was no room left for
+    /// another leg out and back ([`Guidance::s_turn_course`]).
+    weave_over: bool,
     /// Sinking air measured on the way (m/s, ≥ 0; `set_sinking_air`),
     /// taken to last the rest of the pattern: 0 in the planner's fast-time
     /// flights, which fly still air (and their own samples).
@@ -560,6 +563,9 @@ pub const S_TURN_STOP_TURN_RADII: f64 = 3.0;
 pub const S_TURN_WIDE_BAND_M: f64 = 30.0;
 /// The wide S-turns reverse this many turn radii beside the centreline.
 pub const S_TURN_WIDE_HALF_WIDTH_TURN_RADII: f64 = 1.5;
+/// The S-turns' way back to the centreline ends this many turn radii
+/// before the aim point ([`Guidance::s_turn_course`]).
+pub const S_TURN_ALIGNED_TURN_RADII: f64 = 1.0;
 /// The surplus that opens them is what is left after the way back to the
 /// centreline: this many metres of track without progress per metre
 /// beside it (the carrot brings the aircraft back at 70–80°; the wide
@@ -612,6 +618,7 @@ impl Guidance {
             downwind_trim_m: 0.0,
             downwind_entry: None,
             weave_sign: 1.0,
+            weave_over: false,
             sinking_air_mps: 0.0,
             final_entry_excess_m: None,
             flare_entry_sink_mps: None,
@@ -793,10 +800,17 @@ impl Guidance {
     /// height to fly off, and far above the path beyond the usual largest
     /// ([`S_TURN_WIDE_BAND_M`]); the turn reverses half a turn radius
     /// beside the centreline, further out when wide.
-    fn s_turn_course(&mut self, p: Vector2<f64>, high_m: f64, to_go_m: f64) -> Option<f64> {
+    fn s_turn_course(
+        &mut self,
+        p: Vector2<f64>,
+        high_m: f64,
+        to_go_m: f64,
+        wind_ne_mps: Vector2<f64>,
+        airspeed_tas_mps: f64,
+    ) -> Option<f64> {
         let g = &self.geometry;
         let max = self.cfg.s_turn_max_rad;
-        if max <= 0.0 || high_m <= S_TURN_START_M || to_go_m <= g.short_final_m {
+        if self.weave_over || max <= 0.0 || high_m <= S_TURN_START_M || to_go_m <= g.short_final_m {
             return None;
         }
         let cross = (p - g.aim_ne_m).dot(&g.runway_right);
@@ -817,11 +831,52 @@ impl Guidance {
         let half_width = (S_TURN_HALF_WIDTH_TURN_RADII
             + wide_share * (S_TURN_WIDE_HALF_WIDTH_TURN_RADII - S_TURN_HALF_WIDTH_TURN_RADII))
             * g.loiter_radius_m;
-        if self.weave_sign * cross >= half_width {
-            self.weave_sign = -self.weave_sign;
-        }
         let offset = (max + wide_share * (wide - max))
             * ((high_m - S_TURN_START_M) / S_TURN_FULL_M).clamp(0.0, 1.0);
+        // The way back has to fit before the aircraft is to be lined up
+        // ([`S_TURN_ALIGNED_TURN_RADII`] before the aim point, inside the
+        // short final, before the flare): from a leg heading out at
+        // `offset`, the half turn back (2 r sin θ along), the leg back
+        // across (|cross| / tan θ) and the turn onto the centreline
+        // (r sin θ). Heading out, the turn back begins as soon as that no
+        // longer fits; heading out with no room even for a leg from the
+        // centreline, the S-turns are over and the carrot lines the
+        // aircraft up. Why: reversing only at the half width, a last leg
+        // began 300 m before the stop; the aircraft was 155 m beside the
+        // final there, heading 46° away, went out to 310 m, and came back
+        // banked 24° down to 13 m above the runway, landing 30 m short and
+        // 13 m beside it (built-in campaign seed 142, case 15: turbulence
+        // 24 %). Lined up at the stop instead, the end of the weave was
+        // lost: trial 1 in still air landed 216 m past its target.
+        let r = g.loiter_radius_m;
+        let to_line_up_m = to_go_m - S_TURN_ALIGNED_TURN_RADII * r;
+        // A tailwind carries the aircraft along for as long as all that
+        // takes (the turns, 3θ r / V, and the leg back, |cross| / V sin θ):
+        // in 12 m/s of it, reversing on the still-air distance, a weave was
+        // still 290 m out 1.5 km before the aim point and came back across
+        // the centreline twice below 100 m (built-in seed 141, case 28). A
+        // headwind shortens it: on the still-air distance, paper weather 1
+        // (7 m/s of headwind on the final) cut its weave early and landed
+        // 670 m along instead of 428.
+        let tailwind_mps = wind_ne_mps.dot(&g.runway_dir);
+        let v = airspeed_tas_mps.max(1.0);
+        let sin = offset.sin().max(1e-3);
+        let way_back_m = |cross_m: f64| {
+            let air_m = 3.0 * r * offset.sin() + cross_m.abs() / offset.tan().max(1e-3);
+            let time_s = (3.0 * offset * r + cross_m.abs() / sin) / v;
+            (air_m + tailwind_mps * time_s).max(0.0)
+        };
+        // (On the centreline, within a metre, counts as heading out.)
+        let heading_out = self.weave_sign * cross >= -1.0;
+        if heading_out && way_back_m(0.0) >= to_line_up_m {
+            self.weave_over = true;
+            return None;
+        }
+        if self.weave_sign * cross >= half_width
+            || (heading_out && way_back_m(cross) >= to_line_up_m)
+        {
+            self.weave_sign = -self.weave_sign;
+        }
         Some(wrap_2pi(g.runway.heading_rad + self.weave_sign * offset))
     }
 
@@ -1088,7 +1143,7 @@ impl Guidance {
                     };
                     if self.phase != Phase::Flare {
                         energy_above_path_m = Some(h_energy - final_path_now(to_go));
-                        if let Some(course) = self.s_turn_course(p, high_m, to_go) {
+                        if let Some(course) = self.s_turn_course(p, high_m, to_go, wind, v_tas) {
                             c.course_sp_rad = course;
                             s_turning = true;
                         }

@@ -664,15 +664,20 @@ fn the_output_says_when_the_s_turns_command_the_course() {
     assert!(!short.s_turning);
 }
 
-#[test]
-fn far_above_the_final_s_turns_open_wider_with_room_to_come_back() {
-    let g = glider();
-    let cfg = GuidanceConfig {
+/// The shipped S-turns: 60°, wide to 85°, on a final with a 30 % margin.
+fn weaving_cfg() -> GuidanceConfig {
+    GuidanceConfig {
         s_turn_max_rad: 60f64.to_radians(),
         s_turn_wide_max_rad: 85f64.to_radians(),
         final_slope_margin_frac: 0.3,
         ..cfg()
-    };
+    }
+}
+
+#[test]
+fn far_above_the_final_s_turns_open_wider_with_room_to_come_back() {
+    let g = glider();
+    let cfg = weaving_cfg();
     // Given the aircraft on a straight-in final to a northbound runway,
     let (geo, _) = on_straight_in_final(cfg);
     let path_at = |north_m: f64| path_height(&geo, north_m);
@@ -689,10 +694,10 @@ fn far_above_the_final_s_turns_open_wider_with_room_to_come_back() {
             .to_degrees()
     };
     let offset_deg = |cfg, north_m, high_m| offset_at(cfg, north_m, 0.0, high_m);
-    // two turn radii before the S-turns stop,
+    // four turn radii before the S-turns stop,
     let r = geo.loiter_radius_m;
     let stop_north = geo.aim_ne_m.x - geo.short_final_m;
-    let weave = stop_north - 2.0 * r;
+    let weave = stop_north - 4.0 * r;
     // when it is 12 m high, they weave at their usual largest offset;
     assert!((offset_deg(cfg, weave, 12.0) - 60.0).abs() < 1e-6);
     // 27 m high (half a band more), half way to 85°;
@@ -703,9 +708,10 @@ fn far_above_the_final_s_turns_open_wider_with_room_to_come_back() {
     // of track a metre, at the final's slope: 33 m, the opening's 15 m and
     // more);
     assert!((offset_at(cfg, weave, 300.0, 27.0) - 60.0).abs() < 1e-6);
-    // within a turn radius of the stop only by the room left to come
-    // back (a fifth of a radius: a fifth of the opening);
-    let near = offset_deg(cfg, stop_north - 0.2 * r, 150.0);
+    // within a turn radius of the stop, heading back to the centreline
+    // (left of it, the first leg heading right), only by the room left to
+    // come back (a fifth of a radius: a fifth of the opening);
+    let near = offset_at(cfg, stop_north - 0.3 * r, -0.1 * r, 150.0);
     assert!((near - 65.0).abs() < 1e-6, "{near:.1}°");
     // and turned off, never beyond the usual offset.
     let off = GuidanceConfig {
@@ -713,6 +719,53 @@ fn far_above_the_final_s_turns_open_wider_with_room_to_come_back() {
         ..cfg
     };
     assert!((offset_deg(off, weave, 150.0) - 60.0).abs() < 1e-6);
+}
+
+#[test]
+fn the_s_turns_turn_back_while_the_way_back_still_fits_before_the_line_up() {
+    let g = glider();
+    let cfg = weaving_cfg();
+    let (geo, _) = on_straight_in_final(cfg);
+    let path_at = |north_m: f64| path_height(&geo, north_m);
+    let r = geo.loiter_radius_m;
+    let aim_north = geo.aim_ne_m.x;
+    assert!(geo.short_final_m < 3.5 * r, "the S-turns stop closer in");
+    // Given an aircraft 12 m above the final's path (the usual S-turns at
+    // 60°, reversing half a turn radius out), heading out to the right
+    // (the first leg),
+    let course_in = |to_go_m: f64, east_m: f64, tailwind_mps: f64| {
+        let (_, mut gd) = on_straight_in_final(cfg);
+        let north_m = aim_north - to_go_m;
+        let out = gd.update(
+            &at(north_m, east_m, path_at(north_m) + 12.0, 0.0),
+            [tailwind_mps, 0.0],
+            &g,
+        );
+        out.s_turning
+            .then(|| wrap_pi(out.course_sp_rad - runway().heading_rad).to_degrees())
+    };
+    let course_at = |to_go_m: f64, east_m: f64| course_in(to_go_m, east_m, 0.0);
+    // when the way back fits before the aircraft is to be lined up, a turn
+    // radius before the aim point (the half turn, the leg back and the turn
+    // onto the centreline: 3 r sin 60° + 0.2 r / tan 60°, 2.71 r), it goes
+    // on out;
+    let out = course_at(3.8 * r, 0.2 * r).unwrap();
+    assert!((out - 60.0).abs() < 1e-6, "{out:.1}°");
+    // when it no longer does, it turns back at a fifth of a radius out,
+    // not at the half radius;
+    let back = course_at(3.65 * r, 0.2 * r).unwrap();
+    assert!((back + 60.0).abs() < 1e-6, "{back:.1}°");
+    // and heading out with no room for a leg even from the centreline
+    // (3 r sin 60° = 2.6 r), the S-turns are over: the carrot lines it up.
+    assert_eq!(course_at(3.5 * r, 0.0), None);
+    // Heading back in (left of the centreline), the leg back is flown.
+    let inbound = course_at(3.5 * r, -0.2 * r).unwrap();
+    assert!((inbound - 60.0).abs() < 1e-6, "{inbound:.1}°");
+    // In a 10 m/s tailwind, which carries it about a radius further along
+    // while it comes back, the S-turns are over where in still air they
+    // went on. (A headwind's shorter way back keeps paper weather 1 in the
+    // first half of its runway: `tests/planner.rs`.)
+    assert_eq!(course_in(3.8 * r, 0.2 * r, 10.0), None);
 }
 
 #[test]

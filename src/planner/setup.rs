@@ -151,6 +151,7 @@ impl Setup {
                 holdoff_airspeed_mps: profile.flare.holdoff_airspeed_over_stall
                     * profile.engine_out.stall_speed_mps,
                 stall_speed_mps: glider.stall_speed_mps,
+                roll_time_constant_s: profile.dynamics.roll_time_constant_s,
             },
             glider,
             rough_air_sink_factor: 1.0,
