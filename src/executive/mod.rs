@@ -1253,10 +1253,11 @@ impl Executive {
     /// Stop commanding for good. `clean`: ask for the mode flown before
     /// the takeover (shutdown, engine back), when configured.
     pub fn hand_back(&mut self, why: HandBack, clean: bool) {
-        if self
-            .glide
-            .as_ref()
-            .is_some_and(|g| g.touchdown_t_s().is_some())
+        if self.stage == Stage::Gliding
+            && self
+                .glide
+                .as_ref()
+                .is_some_and(|g| g.touchdown_t_s().is_some())
         {
             // On the ground and said so, holding the flare through the
             // rollout: whatever ends the hold (the daemon stopping, a
