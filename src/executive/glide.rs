@@ -145,18 +145,21 @@ impl LiveGlide {
                 rolled_out: autopilot_on_ground,
             });
         }
-        // NaN (no height) counts as not low, as before the call.
-        let low = !agl_m.is_nan() && agl_m <= landed_height_m;
-        let low_for_s = if low {
-            t_s - *self.low_since_t_s.get_or_insert(t_s)
-        } else {
-            self.low_since_t_s = None;
-            0.0
-        };
+        let low_for_s = self.low_for_s(t_s, agl_m, landed_height_m);
         Some(Touchdown {
             called_now: false,
-            rolled_out: autopilot_on_ground || (low && low_for_s >= ROLLOUT_HOLD_S),
+            rolled_out: autopilot_on_ground || low_for_s.is_some_and(|s| s >= ROLLOUT_HOLD_S),
         })
+    }
+
+    /// How long the wheels have been at or below `landed_height_m` without
+    /// a break, s; `None` above it. NaN (no height) counts as not low.
+    fn low_for_s(&mut self, t_s: f64, agl_m: f64, landed_height_m: f64) -> Option<f64> {
+        if agl_m.is_nan() || agl_m > landed_height_m {
+            self.low_since_t_s = None;
+            return None;
+        }
+        Some(t_s - *self.low_since_t_s.get_or_insert(t_s))
     }
 
     /// When the touchdown was called, s; `None` while flying.
@@ -185,16 +188,11 @@ impl LiveGlide {
         if autopilot_on_ground {
             return true;
         }
-        // NaN (no height) counts as not low.
-        if agl_m.is_nan() || agl_m > landed_height_m {
-            self.low_since_t_s = None;
+        let Some(low_for_s) = self.low_for_s(t_s, agl_m, landed_height_m) else {
             return false;
-        }
-        if airspeed_mps <= LANDED_AT_ONCE_SPEED_FRAC * touchdown_airspeed_mps {
-            return true;
-        }
-        let since = *self.low_since_t_s.get_or_insert(t_s);
-        t_s - since >= LANDED_CONFIRM_S
+        };
+        airspeed_mps <= LANDED_AT_ONCE_SPEED_FRAC * touchdown_airspeed_mps
+            || low_for_s >= LANDED_CONFIRM_S
     }
 
     pub fn phase(&self) -> Phase {
@@ -337,18 +335,30 @@ mod tests {
         }
     }
 
+    /// A live glide 3 m above a northbound runway on its final, judged
+    /// there, not yet stepped.
+    fn glide_on_final(setup: &Setup) -> LiveGlide {
+        let start = on_final(3.0, 0.0);
+        let judged = planner::evaluate(setup, &start, [0.0, 0.0], &northbound(1000.0));
+        LiveGlide::new(setup, 0, &judged, &start)
+    }
+
+    /// [`glide_on_final`] stepped once: in its flare.
+    fn glide_in_flare() -> LiveGlide {
+        let setup = planner::setup::shipped();
+        let mut g = glide_on_final(&setup);
+        g.step(&setup, &on_final(3.0, 0.1), [0.0, 0.0]).unwrap();
+        assert_eq!(g.phase(), Phase::Flare);
+        g
+    }
+
     #[test]
     fn a_balloon_in_the_flare_is_not_a_touchdown() {
         // Given a live glide in its flare, floating at 37 m/s (touchdown 28),
-        let setup = planner::setup::shipped();
-        let site = northbound(1000.0);
-        let start = on_final(3.0, 0.0);
-        let judged = planner::evaluate(&setup, &start, [0.0, 0.0], &site);
-        let mut g = LiveGlide::new(&setup, 0, &judged, &start);
         // (before the flare, not even the autopilot's word counts)
-        assert!(!g.touched_down(0.0, 0.1, 0.3, true, 30.0, 28.0));
-        g.step(&setup, &on_final(3.0, 0.1), [0.0, 0.0]).unwrap();
-        assert_eq!(g.phase(), Phase::Flare);
+        let mut before = glide_on_final(&planner::setup::shipped());
+        assert!(!before.touched_down(0.0, 0.1, 0.3, true, 30.0, 28.0));
+        let mut g = glide_in_flare();
         // when it floats at 0.2 m, rises to 0.9 m and comes back,
         let low = 0.3;
         assert!(!g.touched_down(1.0, 0.2, low, false, 37.0, 28.0));
@@ -360,13 +370,11 @@ mod tests {
         // the touchdown,
         assert!(g.touched_down(3.5, 0.2, low, false, 37.0, 28.0));
         // and the autopilot's "on ground" is at once.
-        let mut g2 = LiveGlide::new(&setup, 0, &judged, &start);
-        g2.step(&setup, &on_final(3.0, 0.1), [0.0, 0.0]).unwrap();
+        let mut g2 = glide_in_flare();
         assert!(g2.touched_down(1.0, 0.8, low, true, 37.0, 28.0));
         assert!(!g2.touched_down(1.1, f64::NAN, low, false, 37.0, 28.0));
         // At the touchdown airspeed the landed height is a touchdown at once.
-        let mut g3 = LiveGlide::new(&setup, 0, &judged, &start);
-        g3.step(&setup, &on_final(3.0, 0.1), [0.0, 0.0]).unwrap();
+        let mut g3 = glide_in_flare();
         assert!(!g3.touched_down(1.0, 0.2, low, false, 37.0, 28.0));
         assert!(g3.touched_down(1.1, 0.2, low, false, 30.0, 28.0));
     }
@@ -375,12 +383,7 @@ mod tests {
     fn wheels_called_down_and_lifted_again_are_flown_until_they_stay_down() {
         // Given a live glide in its flare, called down at the touchdown
         // airspeed with the wheels 0.2 m up,
-        let setup = planner::setup::shipped();
-        let site = northbound(1000.0);
-        let start = on_final(3.0, 0.0);
-        let judged = planner::evaluate(&setup, &start, [0.0, 0.0], &site);
-        let mut g = LiveGlide::new(&setup, 0, &judged, &start);
-        g.step(&setup, &on_final(3.0, 0.1), [0.0, 0.0]).unwrap();
+        let mut g = glide_in_flare();
         let low = 0.3;
         let down = |called_now, rolled_out| {
             Some(Touchdown {
@@ -423,8 +426,7 @@ mod tests {
             down(false, true)
         );
         // or at once on the autopilot's word.
-        let mut g2 = LiveGlide::new(&setup, 0, &judged, &start);
-        g2.step(&setup, &on_final(3.0, 0.1), [0.0, 0.0]).unwrap();
+        let mut g2 = glide_in_flare();
         assert_eq!(
             g2.touchdown(1.0, 0.2, low, false, 30.0, 28.0),
             down(true, false)
@@ -433,8 +435,7 @@ mod tests {
             g2.touchdown(1.5, 1.0, low, true, 30.0, 28.0),
             down(false, true)
         );
-        let mut g3 = LiveGlide::new(&setup, 0, &judged, &start);
-        g3.step(&setup, &on_final(3.0, 0.1), [0.0, 0.0]).unwrap();
+        let mut g3 = glide_in_flare();
         assert_eq!(
             g3.touchdown(1.0, 0.8, low, true, 37.0, 28.0),
             down(true, true)

@@ -860,10 +860,10 @@ impl Guidance {
         // 670 m along instead of 428.
         let tailwind_mps = wind_ne_mps.dot(&g.runway_dir);
         let v = airspeed_tas_mps.max(1.0);
-        let sin = offset.sin().max(1e-3);
+        let (sin, tan) = (offset.sin(), offset.tan().max(1e-3));
         let way_back_m = |cross_m: f64| {
-            let air_m = 3.0 * r * offset.sin() + cross_m.abs() / offset.tan().max(1e-3);
-            let time_s = (3.0 * offset * r + cross_m.abs() / sin) / v;
+            let air_m = 3.0 * r * sin + cross_m.abs() / tan;
+            let time_s = (3.0 * offset * r + cross_m.abs() / sin.max(1e-3)) / v;
             (air_m + tailwind_mps * time_s).max(0.0)
         };
         // (On the centreline, within a metre, counts as heading out.)
