@@ -933,3 +933,85 @@ fn the_ground_clearance_moves_the_contact_up_and_leaves_the_landing_where_it_was
     assert!((a.along_m - b.along_m).abs() < 20.0);
     assert!((a.sink_mps - b.sink_mps).abs() < 0.1);
 }
+
+#[test]
+fn height_the_air_gives_on_an_intercept_is_flown_off_on_a_final_joined_further_out() {
+    // Given trial 1's aircraft 10 km south-east of a runway (north, at the
+    // origin) with just the height a direct approach needs (too low for a
+    // pattern: it intercepts the final's start U),
+    let sc = scenario("paper-t1-trial1.toml");
+    let (setup, _) = setup_for(&sc);
+    let runway = Runway {
+        threshold_ne_m: nalgebra::Vector2::new(0.0, 0.0),
+        height_m: 0.0,
+        heading_rad: 0.0,
+        length_m: 1200.0,
+        width_m: 30.0,
+    };
+    let g = &setup.glider;
+    let mut start = GliderState {
+        t_s: 0.0,
+        north_m: -7000.0,
+        east_m: 7000.0,
+        height_m: 1500.0,
+        heading_rad: -0.75 * std::f64::consts::PI,
+        bank_rad: 0.0,
+        airspeed_mps: g.best_glide_mps,
+        climb_mps: -3.7,
+        vel_ne_mps: [-0.7 * g.best_glide_mps, -0.7 * g.best_glide_mps],
+    };
+    let slope = g.sink_eas_mps(g.best_glide_mps, 0.0) / g.best_glide_mps;
+    for _ in 0..3 {
+        let geo = masc::guidance::LandingGeometry::new(
+            runway,
+            &start,
+            [0.0, 0.0],
+            &setup.glider,
+            &setup.guidance,
+        );
+        start.height_m = geo.height_needed_direct(start.pos_ne_m(), slope) - 5.0;
+    }
+    // when the air rises 1 m/s under it while it is above 600 m, and
+    // nothing after (the estimate says still air),
+    let rising = |_t: f64, h: f64, _dt: f64| masc::model::weather::WindSample {
+        ne_mps: [0.0, 0.0],
+        up_mps: if h > 600.0 { 1.0 } else { 0.0 },
+    };
+    let pattern = masc::planner::Pattern::fresh(&setup, &start, runway, [0.0, 0.0]);
+    let f = masc::planner::fly_pattern(
+        &setup,
+        &start,
+        pattern,
+        &mut |_| [0.0, 0.0],
+        &mut { rising },
+        start.t_s + 1200.0,
+        1.0,
+    );
+    let td = f.touchdown.expect("lands");
+    let phases: Vec<_> = f.phases.iter().map(|p| p.0).collect();
+    // The farthest out on the extended centreline the aircraft was.
+    let farthest_out_m = f
+        .track
+        .iter()
+        .filter(|p| p.east_m.abs() < 100.0)
+        .map(|p| -p.north_m)
+        .fold(0.0, f64::max);
+    println!(
+        "from {:.0} m: {phases:?}, out to {farthest_out_m:.0} m, along {:.0} m, cross {:.1} m",
+        start.height_m, td.along_m, td.cross_m
+    );
+    // then it intercepts (no pattern), joins the final further out than
+    // U, and touches down in the runway's first half, on the centreline.
+    // Joined at U, the 200 m the air gave were more than the final's
+    // S-turns fly off.
+    assert!(
+        !phases.contains(&masc::guidance::Phase::Loiter),
+        "{phases:?}"
+    );
+    assert!(
+        td.along_m > 0.0 && td.along_m < 0.5 * runway.length_m,
+        "{}",
+        td.along_m
+    );
+    assert!(td.cross_m.abs() < 7.5);
+}

@@ -432,11 +432,22 @@ impl SiteDecisions {
     /// [`CRAB_SWITCH_CROSSWIND_GAIN_KTS`]); else there is nothing to weigh.
     /// A crosswind not known is not less. From beyond the wind limits to
     /// within them the limits are the reason, whatever the crab (the
-    /// reciprocal of a downwind end).
+    /// reciprocal of a downwind end); from within them to beyond them,
+    /// never: the crab at touchdown is a precision criterion (the heading
+    /// error the autopilot cannot take out through roll and pitch), the
+    /// wind limits the profile's. Why: built-in seed 151, case 20 (20 %
+    /// turbulence): a runway within the limits refused on 10–11° of crab
+    /// was left twice for another with 11–13 kt of tailwind, taken back in
+    /// between, and the glide landed downwind at 11.8 kt.
     fn less_crosswind(to: &Verdict, flown: &Verdict) -> bool {
-        !flown.on_crab
-            || (!flown.within_wind_limits() && to.within_wind_limits())
-            || to.crosswind_kts <= flown.crosswind_kts - CRAB_SWITCH_CROSSWIND_GAIN_KTS
+        if !flown.on_crab {
+            return true;
+        }
+        match (flown.within_wind_limits(), to.within_wind_limits()) {
+            (false, true) => true,
+            (true, false) => false,
+            _ => to.crosswind_kts <= flown.crosswind_kts - CRAB_SWITCH_CROSSWIND_GAIN_KTS,
+        }
     }
 
     /// Why feasible site `other` is not switched to, for the messages.
@@ -447,6 +458,12 @@ impl SiteDecisions {
                 "a safe landing {:.0} % against {:.0} %",
                 100.0 * p_to,
                 100.0 * p_flown
+            ),
+            _ if !Self::less_crosswind(to, flown) && !to.within_wind_limits() => format!(
+                "{}: a crab is not left for it",
+                to.beyond_wind_limits
+                    .as_deref()
+                    .unwrap_or("beyond the wind limits")
             ),
             _ if !Self::less_crosswind(to, flown) => format!(
                 "not {CRAB_SWITCH_CROSSWIND_GAIN_KTS} kt less crosswind: {:.1} kt against {:.1} kt",
@@ -738,6 +755,27 @@ mod tests {
             replan(&mut d, 1, &[reciprocal.clone(), downwind_crab]),
             Decision::Switch { to: 0, .. }
         ));
+        // and a runway within the limits refused on its crab is not left
+        // for one beyond them, however much less crosswind it has (built-in
+        // seed 151, case 20);
+        let downwind = Verdict {
+            crosswind_kts: 2.0,
+            beyond_wind_limits: Some("tailwind 11.4 kt beyond the 10 kt limit".into()),
+            ..ok()
+        };
+        let mut d = SiteDecisions::new(CLEARLY_BETTER, &[downwind.clone(), crab.clone()], 1);
+        for k in 0..6 {
+            match replan(&mut d, 1, &[downwind.clone(), crab.clone()]) {
+                Decision::Stay { why: Some(why) } => assert!(
+                    k < 2
+                        || why.contains(
+                            "tailwind 11.4 kt beyond the 10 kt limit: a crab is not left for it"
+                        ),
+                    "re-plan {k}: {why}"
+                ),
+                other => panic!("{other:?}"),
+            }
+        }
         // and a verdict on anything else than the crab (here the margin)
         // leaves for the reciprocal as before.
         let thin = Verdict {

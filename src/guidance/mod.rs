@@ -399,9 +399,14 @@ impl LandingGeometry {
     /// Height needed at `p` to glide straight to U and fly the shortest final,
     /// with slope `slope` on the way to U.
     pub fn height_needed_direct(&self, p: Vector2<f64>, slope: f64) -> f64 {
-        self.contact_height_m
-            + self.final_path_height_m(self.final_length_m)
-            + (p - self.approach_start_ne_m).norm() * slope
+        self.height_needed_joining(p, self.final_length_m, slope)
+    }
+
+    /// [`LandingGeometry::height_needed_direct`] for a final joined
+    /// `join_to_go_m` before the aim point on the extended centreline.
+    pub fn height_needed_joining(&self, p: Vector2<f64>, join_to_go_m: f64, slope: f64) -> f64 {
+        let start = self.aim_ne_m - join_to_go_m * self.runway_dir;
+        self.contact_height_m + self.final_path_height_m(join_to_go_m) + (p - start).norm() * slope
     }
 }
 
@@ -416,9 +421,14 @@ pub enum Leg {
         center_ne_m: Vector2<f64>,
         final_start_ne_m: Vector2<f64>,
     },
-    /// Straight from where the decision was taken to the start of the final
-    /// (too low for a pattern).
-    Intercept { from_ne_m: Vector2<f64> },
+    /// Straight from where the decision was taken (too low for a pattern)
+    /// to where the final is joined, `join_to_go_m` before the aim point on
+    /// the extended centreline: U, or beyond it with height to spare
+    /// ([`intercept_join_to_go_m`]).
+    Intercept {
+        from_ne_m: Vector2<f64>,
+        join_to_go_m: f64,
+    },
     /// Along the extended centreline from this point to the aim point and on.
     Final { start_ne_m: Vector2<f64> },
 }
@@ -583,6 +593,62 @@ pub const STRAIGHT_IN_CROSS_TURN_RADII: f64 = 1.0;
 /// ... heading within this of the runway's, rad (45°).
 pub const STRAIGHT_IN_COURSE_RAD: f64 = std::f64::consts::FRAC_PI_4;
 
+/// The intercept's final is joined at most this far beyond U, m (as far
+/// as the downwind leg stretches, [`DOWNWIND_STRETCH_MAX_M`]).
+pub const INTERCEPT_STRETCH_MAX_M: f64 = DOWNWIND_STRETCH_MAX_M;
+
+/// Where on the extended centreline (m before the aim point) the
+/// intercept joins the final: the nearest join, `nearest_m` (U; abeam,
+/// beside the final's first half), while the direct approach through it
+/// (`need_via(join)`, the height needed at the aircraft, the turn onto the
+/// final included) needs the energy height on board less the hysteresis,
+/// `target_m`, or more; else further out, where it needs just that, up
+/// to [`INTERCEPT_STRETCH_MAX_M`] beyond U. Newton steps from the last
+/// step's `previous_m` (the need grows with the join's distance by the
+/// final's slope, plus the intercept's when the aircraft is on the
+/// runway's side of it). Why: an intercept is begun when the aircraft is
+/// too low for a pattern, for U, and nothing flew off what it had over the
+/// final it then joined, the height the air gave on the way: 19 of 800
+/// campaign cases (JSBSim seed 151, built-in 151–153) reached their final
+/// from an intercept more than 100 m above its path (JSBSim case 44:
+/// 12.5 km from 1180 m, 198–215 m above, landed 787 m along a 1009 m
+/// runway), and 6 of them did not land safely. In the planner test, 1 m/s
+/// of rising air on a 10 km intercept put trial 1's aircraft 1646 m along
+/// a 1200 m runway joined at U, 430 m along joined 2.5 km out. Joined
+/// further out, the final takes the height as the downwind leg does in a
+/// pattern (two ways: the join comes back in when the air takes it back),
+/// and its S-turns have the longer final to fly off the rest.
+fn intercept_join_to_go_m(
+    target_m: f64,
+    nearest_m: f64,
+    final_length_m: f64,
+    previous_m: f64,
+    need_via: impl Fn(f64) -> f64,
+) -> f64 {
+    const STEP_M: f64 = 10.0;
+    let farthest_m = final_length_m + INTERCEPT_STRETCH_MAX_M;
+    if !target_m.is_finite() || need_via(nearest_m) >= target_m {
+        return nearest_m;
+    }
+    let mut x = if previous_m.is_finite() {
+        previous_m.clamp(nearest_m, farthest_m)
+    } else {
+        nearest_m
+    };
+    for _ in 0..3 {
+        let need = need_via(x);
+        let per_m = (need_via(x + STEP_M) - need) / STEP_M;
+        if per_m.is_nan() || per_m <= 1e-4 {
+            // Further out buys nothing here (beyond the join on the
+            // extended centreline, the intercept shrinks as the final
+            // grows): the final's S-turns take the surplus.
+            break;
+        }
+        x = (x + (target_m - need) / per_m).clamp(nearest_m, farthest_m);
+    }
+    x
+}
+
 /// Airspeed schedule: best glide, plus half the headwind (speed to fly for
 /// range), within [V*, 1.3 V*].
 fn speed_to_fly(
@@ -742,7 +808,10 @@ impl Guidance {
                 start_ne_m: self.geometry.approach_start_ne_m,
             }
         } else {
-            Leg::Intercept { from_ne_m: from }
+            Leg::Intercept {
+                from_ne_m: from,
+                join_to_go_m: self.geometry.final_length_m,
+            }
         };
     }
 
@@ -920,10 +989,12 @@ impl Guidance {
         let h_energy = h + ((v_now * v_now - v_tas * v_tas) / (2.0 * G_MPS2)).clamp(-50.0, 500.0);
         let hyst = self.cfg.hysteresis_m;
         let dir = g.runway_dir;
-        // Height needed to glide straight to U and down the final; only
-        // the cruise and the loiter ask (computed when they do).
-        let need_direct = || {
-            let to_start = g.approach_start_ne_m - p;
+        // Height needed to glide straight to a final joined `join_to_go_m`
+        // before the aim point and down that final (at U: the direct
+        // approach); the cruise, the loiter and the intercept ask (computed
+        // when they do).
+        let need_direct_via = |join_to_go_m: f64| {
+            let to_start = g.aim_ne_m - join_to_go_m * dir - p;
             let cruise_dir = if to_start.norm() > 1.0 {
                 to_start / to_start.norm()
             } else {
@@ -931,7 +1002,22 @@ impl Guidance {
             };
             let (vg_direct, _) = ground_speed_along(cruise_dir, v_tas, wind);
             let direct_slope = glider.sink_eas_mps(glider.best_glide_mps, 0.0) * k_tas / vg_direct;
-            g.height_needed_direct(p, direct_slope)
+            g.height_needed_joining(p, join_to_go_m, direct_slope)
+        };
+        let need_direct = || need_direct_via(g.final_length_m);
+        // ... and with the turn onto that final (the heading change from
+        // the line to it, at the loiter's radius and slope), which a join
+        // further out asks up to a half turn of: it is placed with it.
+        let need_joining = |join_to_go_m: f64| {
+            let to_start = g.aim_ne_m - join_to_go_m * dir - p;
+            let turn_rad = if to_start.norm() > 1.0 {
+                (to_start.dot(&dir) / to_start.norm())
+                    .clamp(-1.0, 1.0)
+                    .acos()
+            } else {
+                0.0
+            };
+            need_direct_via(join_to_go_m) + turn_rad * g.loiter_radius_m * g.loiter_slope
         };
 
         // Transitions: forward only, each with its hysteresis band.
@@ -1045,18 +1131,44 @@ impl Guidance {
                         self.final_entry_excess_m = Some(h_energy - final_path_now(to_go));
                     }
                 }
-                Leg::Intercept { from_ne_m } => {
-                    // On to the final once U is abeam or within a look-ahead,
-                    // or the intercept line is flown to its end: an aircraft
-                    // that turned round onto it can pass U wide, and the
-                    // line's carrot runs on past U (it flew away from the
-                    // runway until the ground).
-                    let u = g.approach_start_ne_m;
-                    let past_u = self.beside_final(p);
-                    let line_done = carrot::short_of_end_m(p, from_ne_m, u)
+                Leg::Intercept {
+                    from_ne_m,
+                    join_to_go_m,
+                } => {
+                    // Beside the first half of the final, the final's own
+                    // line joins it sooner than U does: abeam is nearest.
+                    let beside = self.beside_final(p);
+                    let nearest_m = if beside {
+                        (g.aim_ne_m - p).dot(&dir)
+                    } else {
+                        g.final_length_m
+                    };
+                    let join_m = intercept_join_to_go_m(
+                        h_energy - hyst,
+                        nearest_m,
+                        g.final_length_m,
+                        join_to_go_m,
+                        need_joining,
+                    );
+                    self.leg = Leg::Intercept {
+                        from_ne_m,
+                        join_to_go_m: join_m,
+                    };
+                    // On to the final once the join is within a look-ahead,
+                    // abeam, or the intercept line is flown to its end: an
+                    // aircraft that turned round onto it can pass U wide,
+                    // and the line's carrot runs on past U (it flew away
+                    // from the runway until the ground).
+                    let join = g.aim_ne_m - join_m * dir;
+                    let abeam = beside && join_m <= nearest_m;
+                    let line_done = carrot::short_of_end_m(p, from_ne_m, join)
                         .is_none_or(|short| short <= self.cfg.lookahead_m);
-                    if (u - p).norm() <= self.cfg.lookahead_m || past_u || line_done {
-                        self.leg = Leg::Final { start_ne_m: u };
+                    if abeam {
+                        self.leg = Leg::Final {
+                            start_ne_m: g.approach_start_ne_m,
+                        };
+                    } else if (join - p).norm() <= self.cfg.lookahead_m || line_done {
+                        self.leg = Leg::Final { start_ne_m: join };
                     }
                 }
                 Leg::Final { .. } => {}
@@ -1124,9 +1236,16 @@ impl Guidance {
                         to_go,
                     )
                 }
-                (_, Leg::Intercept { from_ne_m }) => {
-                    let c = carrot::line(p, from_ne_m, g.approach_start_ne_m, self.cfg.lookahead_m);
-                    let to_go = (g.approach_start_ne_m - p).norm() + g.final_length_m;
+                (
+                    _,
+                    Leg::Intercept {
+                        from_ne_m,
+                        join_to_go_m,
+                    },
+                ) => {
+                    let join = g.aim_ne_m - join_to_go_m * dir;
+                    let c = carrot::line(p, from_ne_m, join, self.cfg.lookahead_m);
+                    let to_go = (join - p).norm() + join_to_go_m;
                     (c, 0.0, speed_to_fly(glider, &c, p, wind), to_go)
                 }
                 (_, Leg::Final { start_ne_m }) => {

@@ -802,3 +802,41 @@ fn the_flare_is_flown_on_the_height_of_the_wheels_not_of_the_reported_position()
     );
     assert!(out.height_agl_m.abs() < 1e-9);
 }
+
+#[test]
+fn an_intercept_joins_its_final_where_the_height_on_board_is_what_the_way_there_needs() {
+    // Given a direct approach whose need grows 0.2 m per metre the join is
+    // further out (the final's slope and the leg out), 500 m through U at
+    // 2000 m before the aim point,
+    let need = |join_m: f64| 500.0 + 0.2 * (join_m - 2000.0);
+    // when the aircraft has no more than that, then it joins at the
+    // nearest join (U, or abeam);
+    assert_eq!(
+        intercept_join_to_go_m(500.0, 2000.0, 2000.0, 2000.0, need),
+        2000.0
+    );
+    assert_eq!(
+        intercept_join_to_go_m(450.0, 2000.0, 2000.0, 2600.0, need),
+        2000.0
+    );
+    // with 100 m more, 500 m further out, from any last join;
+    for previous in [2000.0, 2300.0, 4000.0, f64::NAN] {
+        let j = intercept_join_to_go_m(600.0, 2000.0, 2000.0, previous, need);
+        assert!((j - 2500.0).abs() < 1e-6, "{previous}: {j}");
+    }
+    // never beyond the stretch's limit, nor with a target that is not a
+    // number;
+    let far = intercept_join_to_go_m(5000.0, 2000.0, 2000.0, 2000.0, need);
+    assert_eq!(far, 2000.0 + INTERCEPT_STRETCH_MAX_M);
+    assert_eq!(
+        intercept_join_to_go_m(f64::NAN, 2000.0, 2000.0, 2500.0, need),
+        2000.0
+    );
+    // and where further out buys nothing (the need does not grow), it
+    // stays where it was.
+    let flat = |_: f64| 500.0;
+    assert_eq!(
+        intercept_join_to_go_m(600.0, 2000.0, 2000.0, 2300.0, flat),
+        2300.0
+    );
+}
