@@ -724,16 +724,21 @@ fn the_ranking_weighs_the_runway_wind_as_a_pilot_does() {
     assert_eq!(rank(&e).as_deref(), Some("site1 (reverse)"));
 }
 
-/// Trial 1's aircraft 5 km out on the extended centreline of a 1200 m
-/// runway at the origin (heading north), `above_m` above its glide path.
-fn straight_in_high(setup: &Setup, above_m: f64) -> (GliderState, Runway) {
-    let runway = Runway {
+/// A 1200 × 30 m runway at the origin, heading north, at sea level.
+fn northbound_runway() -> Runway {
+    Runway {
         threshold_ne_m: nalgebra::Vector2::new(0.0, 0.0),
         height_m: 0.0,
         heading_rad: 0.0,
         length_m: 1200.0,
         width_m: 30.0,
-    };
+    }
+}
+
+/// Trial 1's aircraft 5 km out on the extended centreline of a 1200 m
+/// runway at the origin (heading north), `above_m` above its glide path.
+fn straight_in_high(setup: &Setup, above_m: f64) -> (GliderState, Runway) {
+    let runway = northbound_runway();
     let g = &setup.glider;
     let path_m = 5_000.0 * g.sink_eas_mps(g.best_glide_mps, 0.0) / g.best_glide_mps;
     let start = GliderState {
@@ -941,13 +946,7 @@ fn height_the_air_gives_on_an_intercept_is_flown_off_on_a_final_joined_further_o
     // pattern: it intercepts the final's start U),
     let sc = scenario("paper-t1-trial1.toml");
     let (setup, _) = setup_for(&sc);
-    let runway = Runway {
-        threshold_ne_m: nalgebra::Vector2::new(0.0, 0.0),
-        height_m: 0.0,
-        heading_rad: 0.0,
-        length_m: 1200.0,
-        width_m: 30.0,
-    };
+    let runway = northbound_runway();
     let g = &setup.glider;
     let mut start = GliderState {
         t_s: 0.0,
