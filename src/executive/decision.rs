@@ -30,7 +30,8 @@
 //!   switches landed; and against a flown site refused on its crab at
 //!   touchdown, only with [`CRAB_SWITCH_CROSSWIND_GAIN_KTS`] less
 //!   crosswind (its reciprocal has the same crab), unless the switch takes
-//!   the glide from beyond the wind limits to within them. Why: on JSBSim (seed 21
+//!   the glide from beyond the wind limits to within them, and never from
+//!   within them to beyond them. Why: on JSBSim (seed 21
 //!   and 22, development) the switches that remained after the persistence
 //!   rule were mostly pairs of sites whose verdicts flickered in turn —
 //!   "lands safely in only 38 % of the wind samples" against a threshold of
