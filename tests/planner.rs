@@ -960,6 +960,7 @@ fn height_the_air_gives_on_an_intercept_is_flown_off_on_a_final_joined_further_o
         vel_ne_mps: [-0.7 * g.best_glide_mps, -0.7 * g.best_glide_mps],
     };
     let slope = g.sink_eas_mps(g.best_glide_mps, 0.0) / g.best_glide_mps;
+    let mut u_out_m = 0.0;
     for _ in 0..3 {
         let geo = masc::guidance::LandingGeometry::new(
             runway,
@@ -969,6 +970,7 @@ fn height_the_air_gives_on_an_intercept_is_flown_off_on_a_final_joined_further_o
             &setup.guidance,
         );
         start.height_m = geo.height_needed_direct(start.pos_ne_m(), slope) - 5.0;
+        u_out_m = -geo.approach_start_ne_m.x;
     }
     // when the air rises 1 m/s under it while it is above 600 m, and
     // nothing after (the estimate says still air),
@@ -1006,6 +1008,10 @@ fn height_the_air_gives_on_an_intercept_is_flown_off_on_a_final_joined_further_o
     assert!(
         !phases.contains(&masc::guidance::Phase::Loiter),
         "{phases:?}"
+    );
+    assert!(
+        farthest_out_m > u_out_m + 500.0,
+        "{farthest_out_m} against U {u_out_m}"
     );
     assert!(
         td.along_m > 0.0 && td.along_m < 0.5 * runway.length_m,
