@@ -998,7 +998,7 @@ fn height_the_air_gives_on_an_intercept_is_flown_off_on_a_final_joined_further_o
         .map(|p| -p.north_m)
         .fold(0.0, f64::max);
     println!(
-        "from {:.0} m: {phases:?}, out to {farthest_out_m:.0} m, along {:.0} m, cross {:.1} m",
+        "from {:.0} m: {phases:?}, out to {farthest_out_m:.0} m (U {u_out_m:.0} m), along {:.0} m, cross {:.1} m",
         start.height_m, td.along_m, td.cross_m
     );
     // then it intercepts (no pattern), joins the final further out than
