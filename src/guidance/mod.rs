@@ -399,14 +399,18 @@ impl LandingGeometry {
     /// Height needed at `p` to glide straight to U and fly the shortest final,
     /// with slope `slope` on the way to U.
     pub fn height_needed_direct(&self, p: Vector2<f64>, slope: f64) -> f64 {
-        self.height_needed_joining(p, self.final_length_m, slope)
+        self.height_needed_joining(
+            (p - self.approach_start_ne_m).norm(),
+            self.final_length_m,
+            slope,
+        )
     }
 
-    /// [`LandingGeometry::height_needed_direct`] for a final joined
-    /// `join_to_go_m` before the aim point on the extended centreline.
-    pub fn height_needed_joining(&self, p: Vector2<f64>, join_to_go_m: f64, slope: f64) -> f64 {
-        let start = self.aim_ne_m - join_to_go_m * self.runway_dir;
-        self.contact_height_m + self.final_path_height_m(join_to_go_m) + (p - start).norm() * slope
+    /// [`LandingGeometry::height_needed_direct`] `dist_m` from a final
+    /// joined `join_to_go_m` before the aim point on the extended
+    /// centreline.
+    pub fn height_needed_joining(&self, dist_m: f64, join_to_go_m: f64, slope: f64) -> f64 {
+        self.contact_height_m + self.final_path_height_m(join_to_go_m) + dist_m * slope
     }
 }
 
@@ -627,7 +631,8 @@ fn intercept_join_to_go_m(
 ) -> f64 {
     const STEP_M: f64 = 10.0;
     let farthest_m = final_length_m + INTERCEPT_STRETCH_MAX_M;
-    if !target_m.is_finite() || need_via(nearest_m) >= target_m {
+    let need_nearest = need_via(nearest_m);
+    if !target_m.is_finite() || need_nearest >= target_m {
         return nearest_m;
     }
     let mut x = if previous_m.is_finite() {
@@ -635,8 +640,12 @@ fn intercept_join_to_go_m(
     } else {
         nearest_m
     };
-    for _ in 0..3 {
-        let need = need_via(x);
+    for step in 0..3 {
+        let need = if step == 0 && x == nearest_m {
+            need_nearest
+        } else {
+            need_via(x)
+        };
         let per_m = (need_via(x + STEP_M) - need) / STEP_M;
         if per_m.is_nan() || per_m <= 1e-4 {
             // Further out buys nothing here (beyond the join on the
@@ -990,34 +999,29 @@ impl Guidance {
         let hyst = self.cfg.hysteresis_m;
         let dir = g.runway_dir;
         // Height needed to glide straight to a final joined `join_to_go_m`
-        // before the aim point and down that final (at U: the direct
-        // approach); the cruise, the loiter and the intercept ask (computed
-        // when they do).
-        let need_direct_via = |join_to_go_m: f64| {
+        // before the aim point and down that final, and the cosine of the
+        // heading change onto it there (one distance and direction for
+        // both; the angle itself only where it is asked for); at U:
+        // the direct approach, which the cruise and the loiter ask for, and
+        // the intercept with the turn (computed when they do).
+        let need_and_turn_cos_via = |join_to_go_m: f64| {
             let to_start = g.aim_ne_m - join_to_go_m * dir - p;
-            let cruise_dir = if to_start.norm() > 1.0 {
-                to_start / to_start.norm()
-            } else {
-                dir
-            };
+            let dist_m = to_start.norm();
+            let cruise_dir = if dist_m > 1.0 { to_start / dist_m } else { dir };
             let (vg_direct, _) = ground_speed_along(cruise_dir, v_tas, wind);
             let direct_slope = glider.sink_eas_mps(glider.best_glide_mps, 0.0) * k_tas / vg_direct;
-            g.height_needed_joining(p, join_to_go_m, direct_slope)
+            (
+                g.height_needed_joining(dist_m, join_to_go_m, direct_slope),
+                cruise_dir.dot(&dir),
+            )
         };
-        let need_direct = || need_direct_via(g.final_length_m);
-        // ... and with the turn onto that final (the heading change from
-        // the line to it, at the loiter's radius and slope), which a join
-        // further out asks up to a half turn of: it is placed with it.
+        let need_direct = || need_and_turn_cos_via(g.final_length_m).0;
+        // ... with the turn onto the final (at the loiter's radius and
+        // slope), which a join further out asks up to a half turn of: it
+        // is placed with it.
         let need_joining = |join_to_go_m: f64| {
-            let to_start = g.aim_ne_m - join_to_go_m * dir - p;
-            let turn_rad = if to_start.norm() > 1.0 {
-                (to_start.dot(&dir) / to_start.norm())
-                    .clamp(-1.0, 1.0)
-                    .acos()
-            } else {
-                0.0
-            };
-            need_direct_via(join_to_go_m) + turn_rad * g.loiter_radius_m * g.loiter_slope
+            let (need_m, turn_cos) = need_and_turn_cos_via(join_to_go_m);
+            need_m + turn_cos.clamp(-1.0, 1.0).acos() * g.loiter_radius_m * g.loiter_slope
         };
 
         // Transitions: forward only, each with its hysteresis band.
@@ -1161,13 +1165,15 @@ impl Guidance {
                     // from the runway until the ground).
                     let join = g.aim_ne_m - join_m * dir;
                     let abeam = beside && join_m <= nearest_m;
-                    let line_done = carrot::short_of_end_m(p, from_ne_m, join)
-                        .is_none_or(|short| short <= self.cfg.lookahead_m);
+                    let line_done = || {
+                        carrot::short_of_end_m(p, from_ne_m, join)
+                            .is_none_or(|short| short <= self.cfg.lookahead_m)
+                    };
                     if abeam {
                         self.leg = Leg::Final {
                             start_ne_m: g.approach_start_ne_m,
                         };
-                    } else if (join - p).norm() <= self.cfg.lookahead_m || line_done {
+                    } else if (join - p).norm() <= self.cfg.lookahead_m || line_done() {
                         self.leg = Leg::Final { start_ne_m: join };
                     }
                 }
